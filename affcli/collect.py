@@ -48,11 +48,16 @@ def scenario_config(cc: CollectConfig) -> dict:
             raise ConfigError(f"agents {unknown} are not in scenario {cc.scenario} (it has {cfg.get('agents')})")
         cfg["agents"] = [a for a in cfg["agents"] if a in cc.agents]
     if cc.objects:
+        # an object is selected by its name or by its `family` (roll: "cylinder" = every cylinder)
         names = [o.get("name") for o in cfg.get("objects", [])]
-        unknown = [o for o in cc.objects if o not in names]
+        families = [o.get("family") for o in cfg.get("objects", []) if o.get("family")]
+        unknown = [o for o in cc.objects if o not in names and o not in families]
         if unknown:
             raise ConfigError(f"objects {unknown} are not in scenario {cc.scenario} (it has {names})")
-        cfg["objects"] = [o for o in cfg["objects"] if o["name"] in cc.objects]
+        cfg["objects"] = [o for o in cfg["objects"] if o["name"] in cc.objects or o.get("family") in cc.objects]
+    for key in cc.overrides:
+        if key not in cfg:  # e.g. --directions on a scenario without push directions
+            raise ConfigError(f"scenario {cc.scenario} has no {key!r} setting; that option does not apply to it")
     cfg.update(cc.overrides)
     check_common(cfg, mod)
     return cfg
@@ -86,6 +91,8 @@ def layout(name: str, cfg: dict, seed: int):
         # (row arrays such as object/outcome, or 1-element extras such as direction) are equivalent;
         # "rollout" makes every rollout its own tuple (continuous tasks such as move)
         "tuple_by": list(getattr(mod, "TUPLE_BY", ("object", "outcome"))),
+        # scenario-specific tables (e.g. roll's direction names, which its `direction` codes index)
+        **(mod.manifest_entries(cfg) if hasattr(mod, "manifest_entries") else {}),
     }
     arrays = {
         "agent": ArraySpec((), "int16"),
@@ -159,7 +166,8 @@ def collect(cc: CollectConfig, progress: bool = True):
 
     cfg = scenario_config(cc)
     manifest, arrays, items = layout(cc.scenario, cfg, cc.seed)
-    out = Path(cc.out) if cc.out is not None else default_out(cc.scenario)
+    # demonstrations (move --demos) default to their own store, never over the robot rollouts
+    out = Path(cc.out) if cc.out is not None else default_out(cc.scenario + ("-demos" if cfg.get("demos") else ""))
     store = DatasetStore.open_or_resume(out, manifest, arrays, len(items), overwrite=cc.overwrite)
     start = store.committed
     jobs = [(i, items[i], item_seed(cc.seed, i)) for i in range(start, len(items))]

@@ -7,18 +7,20 @@ from typing import Optional
 
 import typer
 
-HELP = "Collect PyBullet rollouts of a scenario (insert, grasp, ...) into a Zarr dataset; resumes an unfinished one."
+HELP = "Collect PyBullet rollouts of a scenario (insert, grasp, roll, move) into a Zarr dataset; resumes an unfinished one."
 
 
 def collect(
-    scenario: str = typer.Argument(..., help="Scenario name: insert, grasp (more with later releases)."),
+    scenario: str = typer.Argument(..., help="Scenario name: insert, grasp, roll, move."),
     out: Optional[Path] = typer.Option(None, "--out", "-o", help="Output store (default datasets/SCENARIO.zarr)."),
     seed: int = typer.Option(0, "--seed", help="Run seed: the same seed gives the same dataset."),
     workers: Optional[int] = typer.Option(None, "--workers", "-j", min=1, help="Worker processes (default: number of cores)."),
     rollouts_per_object: Optional[int] = typer.Option(None, "--rollouts-per-object", "-k", min=1, help="Override the scenario's rollouts per (agent, object)."),
     config: Optional[Path] = typer.Option(None, "--config", help="Your own scenario TOML (same keys as the shipped one)."),
-    objects: Optional[list[str]] = typer.Option(None, "--objects", help="Collect only these objects (repeatable)."),
+    objects: Optional[list[str]] = typer.Option(None, "--objects", help="Collect only these objects (repeatable; a name or a family, e.g. roll's 'cylinder')."),
     agents: Optional[list[str]] = typer.Option(None, "--agents", help="Collect only these agents (repeatable)."),
+    directions: Optional[list[str]] = typer.Option(None, "--directions", help="roll: collect only these push directions (repeatable): left, right, straight."),
+    demos: bool = typer.Option(False, "--demos", help="move: record experimenter pushes (no robot) as imitation demonstrations."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing store."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
 ) -> None:
@@ -26,9 +28,15 @@ def collect(
     from affcli.cli.console import stdout_console
     from affcli.data.inspect import dataset_info, outcome_table
 
+    overrides: dict = {}
+    if directions:
+        overrides["directions"] = list(directions)
+    if demos:
+        overrides["demos"] = True
     cc = CollectConfig(
         scenario=scenario, out=out, seed=seed, workers=workers, rollouts_per_object=rollouts_per_object,
         config_path=config, overwrite=overwrite, objects=objects or None, agents=agents or None,
+        overrides=overrides,
     )
     store = run_collect(cc, progress=not quiet)
     info = dataset_info(store)

@@ -3,7 +3,9 @@
 An object is described by plain data (a dict from the scenario file):
     {"name": ..., "shape": "box"|"cylinder"|"sphere"|"cone"|"plate", ...shape parameters (m)...,
      "density": kg/m^3, "friction": μ, "rolling_friction": m, "spinning_friction": m}
-`rest_height(obj)` gives the height of its centre when it rests on the table in its default pose.
+`rest_height(obj)` gives the height of its centre when it rests on the table in its default pose, and
+`rest_orientation(p, obj, yaw)` the orientation of that pose turned by `yaw` about the vertical. A cylinder
+with `"lying": true` rests on its side with its axis along world x (turned by yaw + `yaw_deg`).
 """
 
 from __future__ import annotations
@@ -83,8 +85,35 @@ def rest_height(obj: dict) -> float:
     return 0.0  # plate: its origin is on the table
 
 
+def rest_orientation(p, obj: dict, yaw: float = 0.0) -> tuple[float, ...]:
+    """Quaternion of the object resting on the table, turned by `yaw` (rad) plus the object's own
+    `yaw_deg` about the vertical. PyBullet's cylinder axis is its local z: a lying cylinder is first
+    tipped by 90° about y so that the axis lies along world x."""
+    lying = obj["shape"] == "cylinder" and obj.get("lying", False)
+    return p.getQuaternionFromEuler([0.0, math.pi / 2 if lying else 0.0, yaw + math.radians(obj.get("yaw_deg", 0.0))])
+
+
+def extent_along(p, obj: dict, quat, d) -> float:
+    """How far the object reaches from its origin along the unit vector d (world frame), at
+    orientation `quat`: the support function of its shape (exact, unlike a bounding box)."""
+    R = np.array(p.getMatrixFromQuaternion(quat)).reshape(3, 3)
+    u = R.T @ np.asarray(d, dtype=float)  # d in the object's frame
+    s = obj["shape"]
+    if s == "box":
+        return float(np.dot(np.abs(u), np.asarray(obj["size"]) / 2.0))
+    if s == "sphere":
+        return float(obj["radius"])
+    if s == "cylinder":
+        return float(abs(u[2]) * obj["length"] / 2.0 + obj["radius"] * math.sqrt(max(0.0, 1.0 - u[2] ** 2)))
+    if s == "cone":  # apex at +3h/4, base disc at -h/4 (see _cone_mesh)
+        h, r = obj["height"], obj["radius"]
+        return float(max(u[2] * 0.75 * h, -u[2] * 0.25 * h + r * math.sqrt(max(0.0, 1.0 - u[2] ** 2))))
+    return obj["width"] / 2.0 * float(np.abs(u[:2]).max())  # plate: the square's half side
+
+
 def create_object(world, obj: dict, pos, quat=(0, 0, 0, 1)) -> int:
-    """Create the object's body at `pos`/`quat` and return its id."""
+    """Create the object's body at `pos`/`quat` (the full orientation, e.g. from rest_orientation) and
+    return its id."""
     p, cid = world.p, world.cid
     check_object(obj)
     s = obj["shape"]

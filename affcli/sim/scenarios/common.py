@@ -66,6 +66,35 @@ def camera(cfg: dict) -> CameraConfig:
     return CameraConfig.from_dict({**cfg["camera"], "size": tuple(cfg["image_size"])})
 
 
+def object_start(cfg: dict, rng: np.random.Generator, obj: dict) -> tuple[np.ndarray, float]:
+    """Start position (resting on the table) and yaw of the object: the config's nominal place
+    (`[place] xy`, default the origin) plus uniform noise of ±`noise.xy` (m) and ±`noise.yaw` (rad;
+    an object's own `yaw_noise` replaces the latter)."""
+    from affcli.sim.objects import rest_height
+
+    n = cfg["noise"]
+    xy = np.asarray(cfg.get("place", {}).get("xy", [0.0, 0.0]), dtype=float) + rng.uniform(-n["xy"], n["xy"], size=2)
+    yaw_noise = obj.get("yaw_noise", n["yaw"])
+    yaw = float(rng.uniform(-yaw_noise, yaw_noise))
+    return np.array([xy[0], xy[1], rest_height(obj)]), yaw
+
+
+SETTLE_STEPS = 24  # physics steps between placing an object and taking its picture
+
+
+def place_object(world, obj: dict, pose) -> int:
+    """Create the object at the start pose (x, y, z, yaw about the vertical) and let it settle.
+
+    The pose is rounded to float32 first, as datasets store it, so that a stored `object_pose`
+    rebuilds exactly the start state of its rollout (e.g. to replay a demonstration with a robot)."""
+    from affcli.sim.objects import create_object, rest_orientation
+
+    x, y, z, yaw = (float(v) for v in np.asarray(pose, dtype=np.float32))
+    body = create_object(world, obj, [x, y, z], rest_orientation(world.p, obj, yaw))
+    world.step(SETTLE_STEPS)
+    return body
+
+
 def item_seed(seed: int, index: int) -> int:
     """A rollout's own seed: a pure function of the run seed and its index (so order, workers and
     resumption never change what a rollout does)."""

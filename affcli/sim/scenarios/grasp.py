@@ -7,9 +7,9 @@ import numpy as np
 
 from affcli.errors import ConfigError
 from affcli.sim.camera import render_depth
-from affcli.sim.objects import create_object, rest_height
+from affcli.sim.objects import create_object
 from affcli.sim.robots import down_quat, get_agent
-from affcli.sim.scenarios.common import Rollout, camera
+from affcli.sim.scenarios.common import Rollout, camera, object_start
 
 OUTCOMES = ["not_lifted", "lifted"]
 ACTIONS = ["grasp"]
@@ -38,20 +38,13 @@ def plan(cfg: dict) -> list[dict]:
     ]
 
 
-def object_pose(cfg: dict, rng: np.random.Generator, obj: dict):
-    n = cfg["noise"]
-    xy = rng.uniform(-n["xy"], n["xy"], size=2)
-    yaw = float(rng.uniform(-n["yaw"], n["yaw"]))
-    return np.array([xy[0], xy[1], rest_height(obj)]), yaw
-
-
 def run(world, cfg: dict, item: dict, rng: np.random.Generator, agents) -> Rollout:
     from affcli.sim.control import Agent
 
     p = world.p
     obj = cfg["objects"][item["object"]]
     m = cfg["motion"]
-    pos, yaw = object_pose(cfg, rng, obj)
+    pos, yaw = object_start(cfg, rng, obj)
     body = create_object(world, obj, pos, p.getQuaternionFromEuler([0, 0, yaw]))
     world.step(24)  # let contacts settle before the picture
     depth = render_depth(world, camera(cfg))

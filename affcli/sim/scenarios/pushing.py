@@ -1,0 +1,83 @@
+"""Pushing an object across the table with a hand (shared by `roll` and `move`): hand orientations,
+the stroke (ready pose, approach, descent, push), and a recorder of the object's motion and of its
+last contact with the hand. Everything here is real physics: the hand is position-controlled and the
+object moves only through contacts.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from affcli.errors import ConfigError
+from affcli.sim.objects import extent_along
+from affcli.sim.robots import down_quat
+
+POSES = ("down", "palm")
+IK_TOLERANCE = 0.01  # m: a goal the arm misses by more would record a wrong action silently
+
+
+def heading_of(d) -> float:
+    return math.atan2(d[1], d[0])
+
+
+def hand_quat(p, pose: str, heading: float) -> tuple[float, ...]:
+    """Hand orientation for a push along `heading` (rad about the vertical, 0 = +x)."""
+    if pose == "down":  # approach axis straight down, hand x along the heading
+        return down_quat(p, heading)
+    # palm: approach axis (hand z) along the push and hand y up, so that the open fingers lie flat
+    # across the push, level with the table. The 120° turn about (1, 1, 1) maps the hand's x, y, z onto
+    # world y, z, x (approach along +x); the heading then turns it about the vertical.
+    level = p.getQuaternionFromAxisAngle([1.0, 1.0, 1.0], 2.0 * math.pi / 3.0)
+    return p.multiplyTransforms([0, 0, 0], p.getQuaternionFromEuler([0, 0, heading]), [0, 0, 0], level)[1]
+
+
+def half_extent(p, cid: int, body: int, obj: dict, d) -> float:
+    """How far the object reaches from its centre along the horizontal unit vector d, as it rests now."""
+    quat = p.getBasePositionAndOrientation(body, physicsClientId=cid)[1]
+    return extent_along(p, obj, quat, [d[0], d[1], 0.0])
+
+
+@dataclass
+class MotionRecorder:
+    """Tick hook: the object's displacement from `start` (the effect) and where it was when it last
+    touched the agent (motion after that is the object's own: rolling or sliding out)."""
+
+    p: object
+    cid: int
+    body: int
+    start: np.ndarray
+    agent_body: int | None = None
+    effect: list[np.ndarray] = field(default_factory=list)
+    last_contact: np.ndarray | None = None
+
+    def position(self) -> np.ndarray:
+        return np.array(self.p.getBasePositionAndOrientation(self.body, physicsClientId=self.cid)[0])
+
+    def __call__(self) -> None:
+        now = self.position()
+        self.effect.append(now - self.start)
+        if self.agent_body is not None and self.p.getContactPoints(self.agent_body, self.body, physicsClientId=self.cid):
+            self.last_contact = now
+
+    def travel_after_contact(self) -> float:
+        """Horizontal distance from the last contact to now (m); all of the motion if never touched."""
+        ref = self.start if self.last_contact is None else self.last_contact
+        return float(np.linalg.norm(self.position()[:2] - ref[:2]))
+
+
+def checked_move(agent, goal, quat, duration: float, what: str, **kw) -> None:
+    err = agent.move_to(goal, quat, duration, **kw)
+    if err > IK_TOLERANCE:
+        raise ConfigError(f"{agent.spec.name} cannot reach {np.round(goal, 3).tolist()} for {what} "
+                          f"(IK error {err:.3f} m); change the scenario's hand pose or object placement")
+
+
+def approach(agent, quat, pre, closure: float, m: dict, what: str, ready=None) -> None:
+    """From home (via the joint-space `ready` pose if given) to above `pre`, then down to it."""
+    if ready is not None:
+        agent.run(np.array([agent.q_cmd, ready]), closure, m["ready"])
+    checked_move(agent, [pre[0], pre[1], m["approach_height"]], quat, m["approach"], what, closure_to=closure)
+    checked_move(agent, pre, quat, m["descend"], what)

@@ -1,0 +1,120 @@
+"""Scenario `roll` (paper §IV-C): push an object left, right or straight and watch whether it keeps
+moving after the hand stops. Rolling comes from the contacts alone (the object's rolling friction is
+a material parameter); the outcome is measured from how far the object travels after its last contact
+with the hand. Effect: object position change (m, 3-D) over the whole rollout, including a fixed wait
+after the push so that rolling shows in it.
+
+Actions are data (`[actions.NAME]` in roll.toml): which agent, the hand pose (`down`: approach axis
+vertical, pushing with the closed fingers; `palm`: approach axis along the push, pushing with the palm
+face), the gripper closure, the TCP height during the push, and where the pushing surface is relative
+to the TCP. `kuka` has one action, `ur10` two with clearly different joint trajectories.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from affcli.errors import ConfigError
+from affcli.sim.camera import render_depth
+from affcli.sim.robots import get_agent
+from affcli.sim.scenarios.common import Rollout, camera, object_start, place_object
+from affcli.sim.scenarios.pushing import POSES, MotionRecorder, approach, checked_move, half_extent, hand_quat, heading_of
+
+OUTCOMES = ["not_rolled", "rolled"]
+ACTIONS = ["push", "push_fingers", "push_palm"]
+EFFECT = {"name": "object_displacement", "units": "m", "dim": 3}
+# every direction of the scenario, in a fixed order: the `direction` extra is an index into this list
+# whatever subset a run collects (so demo stores and training stores agree on the codes)
+DIRECTIONS = ("left", "right", "straight")
+# robot frame: agents stand at -x facing +x, so straight is +x and left is +y
+DIRECTION_VECTORS = {"left": (0.0, 1.0), "right": (0.0, -1.0), "straight": (1.0, 0.0)}
+EXTRAS = {
+    "direction": (1,),  # index into DIRECTIONS (float code)
+    "object_pose": (4,),  # where the object was placed: x, y, z, yaw (rebuild with common.place_object)
+    "roll_distance": (1,),  # m the object travelled (horizontally) after its last contact with the hand
+}
+# one affordance tuple: the same object pushed in the same direction with the same outcome, by any
+# agent and action (the paper's action equivalence)
+TUPLE_BY = ("object", "outcome", "direction")
+
+
+def check(cfg: dict) -> None:
+    for key in ("directions", "place", "noise", "motion", "actions"):
+        if key not in cfg:
+            raise ConfigError(f"roll config lacks {key!r}")
+    dirs = cfg["directions"]
+    if not isinstance(dirs, list) or not dirs:
+        raise ConfigError(f"roll 'directions' must be a non-empty list of {', '.join(DIRECTIONS)}")
+    unknown = [d for d in dirs if d not in DIRECTIONS]
+    if unknown:
+        raise ConfigError(f"unknown push direction(s) {unknown}; directions are {', '.join(DIRECTIONS)}")
+    for name, act in cfg["actions"].items():
+        if name not in ACTIONS:
+            raise ConfigError(f"roll action {name!r} is not one of {', '.join(ACTIONS)}")
+        for key in ("agent", "pose", "closure", "height", "reach", "yaw_offset_deg"):
+            if key not in act:
+                raise ConfigError(f"roll config lacks [actions.{name}] {key}")
+        if "ready" in act and len(act["ready"]) != len(get_agent(act["agent"]).arm_joints):
+            raise ConfigError(f"[actions.{name}] ready must have one angle per arm joint of {act['agent']}")
+        if act["pose"] not in POSES:
+            raise ConfigError(f"[actions.{name}] pose must be one of {POSES}, got {act['pose']!r}")
+    for a in cfg["agents"]:
+        if not _actions_of(cfg, a):
+            raise ConfigError(f"roll config has no [actions.*] for agent {a!r}")
+
+
+def _actions_of(cfg: dict, agent: str) -> list[str]:
+    return [n for n in ACTIONS if cfg["actions"].get(n, {}).get("agent") == agent]
+
+
+def plan(cfg: dict) -> list[dict]:
+    return [
+        {"agent": a, "action": act, "direction": d, "object": i, "rep": r}
+        for a in cfg["agents"]
+        for act in _actions_of(cfg, a)
+        for d in DIRECTIONS if d in cfg["directions"]
+        for i in range(len(cfg["objects"]))
+        for r in range(cfg["rollouts_per_object"])
+    ]
+
+
+def manifest_entries(cfg: dict) -> dict:
+    return {"directions": list(DIRECTIONS)}
+
+
+def run(world, cfg: dict, item: dict, rng: np.random.Generator, agents) -> Rollout:
+    p, cid = world.p, world.cid
+    obj = cfg["objects"][item["object"]]
+    m, act = cfg["motion"], cfg["actions"][item["action"]]
+    pos, yaw = object_start(cfg, rng, obj)
+    body = place_object(world, obj, [*pos, yaw])
+    depth = render_depth(world, camera(cfg))
+    start = np.array(p.getBasePositionAndOrientation(body, physicsClientId=cid)[0])
+
+    d = np.array(DIRECTION_VECTORS[item["direction"]])
+    quat = hand_quat(p, act["pose"], heading_of(d) + math.radians(act["yaw_offset_deg"]))
+    # the pushing surface starts `standoff` behind the object's rear face and travels push_depth past it
+    behind = half_extent(p, cid, body, obj, d) + m["standoff"] + act["reach"]
+    pre = np.array([*(start[:2] - behind * d), act["height"]])
+    end = np.array([*(pre[:2] + (m["standoff"] + m["push_depth"]) * d), act["height"]])
+
+    agent = agents(get_agent(item["agent"]))
+    rec = MotionRecorder(p, cid, body, start, agent.body)
+    agent.tick_hooks.append(rec)
+    what = f"roll {item['action']} {item['direction']}"
+    approach(agent, quat, pre, act["closure"], m, what, ready=act.get("ready"))
+    checked_move(agent, end, quat, m["push"], what)
+    agent.wait(m["wait"])
+
+    rolled_dist = rec.travel_after_contact() if rec.last_contact is not None else 0.0
+    outcome = OUTCOMES.index("rolled" if rolled_dist > m["rolled_threshold"] else "not_rolled")
+    return Rollout(
+        effect=np.array(rec.effect), action=np.array(agent.recording), depth=depth, outcome=outcome,
+        extras={
+            "direction": np.array([DIRECTIONS.index(item["direction"])], dtype=np.float32),
+            "object_pose": np.array([*pos, yaw], dtype=np.float32),
+            "roll_distance": np.array([rolled_dist], dtype=np.float32),
+        },
+    )
