@@ -9,6 +9,9 @@ import typer
 from affcli import __version__
 from affcli.cli import collect as collect_cmd
 from affcli.cli import dataset as dataset_cmd
+from affcli.cli import query as query_cmd
+from affcli.cli import train as train_cmd
+from affcli.cli import transfer as transfer_cmd
 
 app = typer.Typer(
     name="affcli",
@@ -33,6 +36,9 @@ def _root(
 
 
 app.command("collect", help=collect_cmd.HELP)(collect_cmd.collect)
+app.command("train", help=train_cmd.HELP)(train_cmd.train)
+app.command("query", help=query_cmd.HELP)(query_cmd.query)
+app.command("transfer", help=transfer_cmd.HELP)(transfer_cmd.transfer)
 app.add_typer(dataset_cmd.app, name="dataset", help="Inspect, validate and plot a dataset store.")
 
 
@@ -46,7 +52,7 @@ def main() -> None:
         print(f"affcli: error: {err}", file=sys.stderr)
         sys.exit(err.exit_code)
     except KeyboardInterrupt:
-        print("affcli: interrupted; re-run the same command to resume", file=sys.stderr)
+        print("affcli: interrupted; re-run the same command to resume (for train and transfer, add --resume)", file=sys.stderr)
         sys.exit(130)
     except typer.Exit as ex:
         sys.exit(ex.exit_code)

@@ -7,3 +7,27 @@ def stdout_console():
     from rich.console import Console
 
     return Console()
+
+
+def echo_checkpoint(path) -> None:
+    """The result of train/transfer on stdout: the checkpoint and its last held-out errors."""
+    import json
+    from pathlib import Path
+
+    from rich.table import Table
+
+    path = Path(path)
+    print(f"checkpoint {path}")
+    log = path.parent / "metrics.jsonl"
+    lines = log.read_text().splitlines() if log.exists() else []
+    if not lines:
+        return
+    last = json.loads(lines[-1])
+    table = Table(title=f"RMS reconstruction, every channel given (step {last['step']})")
+    channels = list(next(iter(last["rms"].values())))
+    table.add_column("split")
+    for c in channels:
+        table.add_column(c, justify="right")
+    for split, errs in last["rms"].items():
+        table.add_row(split, *(f"{errs[c]:.4g}" if c in errs else "-" for c in channels))
+    stdout_console().print(table)

@@ -1,4 +1,4 @@
-"""`affcli dataset info|validate|show`: look into a dataset store.
+"""`affcli dataset info|validate|show|export`: look into a dataset store.
 
 Only typer and the standard library at module level: `affcli --help` must not import zarr,
 numpy or matplotlib, so each command imports what it needs when it runs. Library errors
@@ -60,6 +60,20 @@ def show(
     target = out if out is not None else Path(f"{dataset.stem}-rollout{rollout}.png")
     written = show_rollout(store, rollout, target)
     typer.echo(str(written))  # the result: where the figure is
+
+
+@app.command()
+def export(
+    dataset: Path = DatasetArg,
+    rollout: int = typer.Option(0, "--rollout", "-r", help="Index of the rollout to export."),
+    out: Path = typer.Option(..., "--out", "-o", help="Folder for the files."),
+) -> None:
+    """Write one rollout as query inputs: object.png/.npy, effect.npy, effect_final.npz, AGENT.npy."""
+    from affcli.data.inspect import export_rollout
+    from affcli.data.store import DatasetStore
+
+    for path in export_rollout(DatasetStore.open(dataset), rollout, out):
+        typer.echo(str(path))
 
 
 def _print_info(summary: dict[str, Any]) -> None:

@@ -143,3 +143,22 @@ def outcome_table(summary: dict[str, Any]):
     for key in sorted(grid):
         table.add_row(*key, *(str(grid[key].get(name, 0)) for name in outcome_names))
     return table
+
+
+def export_rollout(store: DatasetStore, index: int, out: str | Path) -> list[Path]:
+    """One rollout as query input files: object.png (16-bit mm), object.npy (m), effect.npy (T, d),
+    effect_final.npz (only t = 1, the paper's imitation input) and AGENT.npy for the acting agent."""
+    from affcli.io import write_image_png, write_npy
+
+    agent = rollout_summary(store, index)["agent"]  # also checks the index
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    row = slice(index, index + 1)
+    depth = store.read("depth", row)[0]
+    effect = store.read("effect", row)[0]
+    write_image_png(out / "object.png", depth)
+    write_npy(out / "object.npy", depth)
+    write_npy(out / "effect.npy", effect)
+    np.savez(out / "effect_final.npz", t=np.ones(1, np.float32), y=effect[-1:].astype(np.float32))
+    write_npy(out / f"{agent}.npy", store.read(f"joints/{agent}", row)[0])
+    return [out / n for n in ("object.png", "object.npy", "effect.npy", "effect_final.npz", f"{agent}.npy")]

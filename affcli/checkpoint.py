@@ -1,0 +1,180 @@
+"""Self-describing checkpoints, written atomically, read without pickle.
+
+A run folder (`checkpoints/NAME/`) holds `metrics.jsonl`, `latents/` and checkpoint folders
+`ckpt-00004000/`, each with:
+  meta.json           model kind and config, train config, channels, normalisation, dataset path and
+                      manifest hash, step, parent checkpoint, ambiguity thresholds, numpy RNG state
+  model.safetensors   weights
+  optim.safetensors   Adam state tensors (their structure is in meta.json)
+A checkpoint folder is written under a temporary name and renamed into place, then the run's
+`latest` file is replaced (os.replace is atomic): a kill at any moment leaves the previous checkpoint
+intact and `latest` pointing to a complete one. safetensors holds only tensors, so loading a corrupt
+or malicious checkpoint can fail, but never execute code.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+
+from affcli.errors import InputError
+
+FORMAT = "affcli-checkpoint"
+FORMAT_VERSION = 1
+KEEP = 2  # checkpoint folders kept per run (the newest ones)
+LATEST = "latest"
+
+
+@dataclass
+class Checkpoint:
+    path: Path  # the checkpoint folder
+    meta: dict
+    weights: dict[str, torch.Tensor]
+    optim: dict | None  # torch optimizer state_dict, or None when not stored
+
+    @property
+    def run_dir(self) -> Path:
+        return self.path.parent
+
+    @property
+    def step(self) -> int:
+        return int(self.meta["step"])
+
+
+def save(run_dir: Path, meta: dict, model: torch.nn.Module, optimizer: torch.optim.Optimizer | None) -> Path:
+    """Write checkpoint folder ckpt-STEP atomically into run_dir; returns its path."""
+    from safetensors.torch import save_file
+
+    run_dir.mkdir(parents=True, exist_ok=True)
+    name = f"ckpt-{int(meta['step']):08d}"
+    tmp = run_dir / f".{name}.tmp-{os.getpid()}"
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir()
+    meta = {"format": FORMAT, "format_version": FORMAT_VERSION, "saved": time.strftime("%Y-%m-%dT%H:%M:%S"), **meta}
+    save_file({k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}, str(tmp / "model.safetensors"))
+    if optimizer is not None:
+        tensors, structure = _flatten_optim(optimizer.state_dict())
+        save_file(tensors, str(tmp / "optim.safetensors"))
+        meta["optim_structure"] = structure
+    _write_json(tmp / "meta.json", meta)
+    _fsync_dir(tmp)
+    final = run_dir / name
+    if final.exists():  # a resumed run reached the same step again: replace it as a whole
+        shutil.rmtree(final)
+    os.rename(tmp, final)
+    _write_text(run_dir / LATEST, name + "\n")
+    for old in sorted(run_dir.glob("ckpt-*"))[:-KEEP]:
+        if old.name != name:
+            shutil.rmtree(old, ignore_errors=True)
+    return final
+
+
+def resolve(path: Path) -> Path:
+    """The checkpoint folder a user means: a checkpoint folder itself, or a run folder's latest."""
+    path = Path(path)
+    if (path / "meta.json").is_file():
+        return path
+    if not path.exists():
+        raise InputError(f"checkpoint {path} does not exist")
+    if not path.is_dir():
+        raise InputError(f"checkpoint {path} is not a folder (give a run folder such as checkpoints/NAME)")
+    latest = path / LATEST
+    if latest.is_file():
+        cand = path / latest.read_text().strip()
+        if (cand / "meta.json").is_file():
+            return cand
+    complete = sorted(p for p in path.glob("ckpt-*") if (p / "meta.json").is_file())
+    if not complete:
+        raise InputError(f"{path} holds no checkpoint (no ckpt-*/meta.json)")
+    return complete[-1]
+
+
+def newest_run(root: Path = Path("checkpoints")) -> Path:
+    """The run folder under root whose latest checkpoint was written last."""
+    found = []
+    for run in Path(root).glob("*/"):
+        try:
+            found.append(((resolve(run) / "meta.json").stat().st_mtime, run))
+        except InputError:
+            continue
+    if not found:
+        raise InputError(f"no checkpoint under {root}/: train one with `affcli train DATASET` or pass --checkpoint")
+    return max(found)[1]
+
+
+def load(path: Path, with_optim: bool = False) -> Checkpoint:
+    """Read a checkpoint (folder or run folder); InputError if anything in it is corrupt."""
+    from safetensors import SafetensorError
+    from safetensors.torch import load_file
+
+    folder = resolve(path)
+    try:
+        meta = json.loads((folder / "meta.json").read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise InputError(f"checkpoint {folder}: meta.json is unreadable ({err})") from None
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+        raise InputError(f"checkpoint {folder}: meta.json is not an affcli checkpoint")
+    if meta.get("format_version") != FORMAT_VERSION:
+        raise InputError(f"checkpoint {folder}: format version {meta.get('format_version')} is not {FORMAT_VERSION}")
+    try:
+        weights = load_file(str(folder / "model.safetensors"))
+        optim = None
+        if with_optim and "optim_structure" in meta:
+            optim = _unflatten_optim(load_file(str(folder / "optim.safetensors")), meta["optim_structure"])
+    except (OSError, SafetensorError, KeyError, ValueError) as err:
+        raise InputError(f"checkpoint {folder}: weights are unreadable or corrupt ({err})") from None
+    return Checkpoint(folder, meta, weights, optim)
+
+
+def load_weights(model: torch.nn.Module, ckpt: Checkpoint) -> None:
+    try:
+        model.load_state_dict(ckpt.weights, strict=True)
+    except RuntimeError as err:
+        first = str(err).strip().splitlines()[0]
+        raise InputError(f"checkpoint {ckpt.path}: weights do not match its model config ({first})") from None
+
+
+def _flatten_optim(state: dict) -> tuple[dict[str, torch.Tensor], dict]:
+    """Optimizer state_dict -> (flat tensors, JSON structure)."""
+    tensors, per_param = {}, {}
+    for pid, entries in state["state"].items():
+        per_param[str(pid)] = {}
+        for k, v in entries.items():
+            if torch.is_tensor(v):
+                tensors[f"{pid}.{k}"] = v.detach().cpu().contiguous()
+                per_param[str(pid)][k] = "tensor"
+            else:
+                per_param[str(pid)][k] = v
+    return tensors, {"state": per_param, "param_groups": state["param_groups"]}
+
+
+def _unflatten_optim(tensors: dict[str, torch.Tensor], structure: dict) -> dict:
+    state = {}
+    for pid, entries in structure["state"].items():
+        state[int(pid)] = {k: tensors[f"{pid}.{k}"] if v == "tensor" else v for k, v in entries.items()}
+    return {"state": state, "param_groups": structure["param_groups"]}
+
+
+def _write_json(path: Path, obj) -> None:
+    _write_text(path, json.dumps(obj, indent=1, sort_keys=True))
+
+
+def _write_text(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    with open(tmp, "w") as f:
+        f.write(text)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def _fsync_dir(folder: Path) -> None:
+    for p in folder.iterdir():
+        with open(p, "rb") as f:
+            os.fsync(f.fileno())

@@ -1,0 +1,81 @@
+"""`affcli query`: condition on any subset of object / effect / agent actions, generate the rest."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+HELP = "Generate channels (object image, effect, agent actions) from any subset of given ones."
+
+
+def _pairs(items: list[str], what: str, flag: str) -> dict[str, str]:
+    from affcli.errors import InputError
+
+    out = {}
+    for item in items:
+        for part in item.split(","):
+            if not part.strip():
+                continue
+            name, sep, value = part.partition("=")
+            if not sep or not name.strip() or not value.strip():
+                raise InputError(f"{flag} expects NAME={what}, got {part!r}")
+            out[name.strip()] = value.strip()
+    return out
+
+
+def query(
+    checkpoint: Optional[Path] = typer.Option(None, "--checkpoint", "-c", help="Checkpoint or run folder (default: the newest under checkpoints/)."),
+    object_: Optional[Path] = typer.Option(None, "--object", help="Object depth image: 16-bit PNG in mm or .npy (H, W) in m."),
+    effect: Optional[Path] = typer.Option(None, "--effect", help="Effect: .npy (T, d) full trajectory, .npz with t and y, or .csv with a t column."),
+    agent: Optional[list[str]] = typer.Option(None, "--agent", help="AGENT=FILE joint trajectory (same formats as --effect); repeatable."),
+    want: list[str] = typer.Option(..., "--want", "-w", help="Channel to generate: object, effect, an agent name, or all; repeatable."),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", help="Folder for NAME.npy, NAME_std.npy, object.png and query.json."),
+    as_json: bool = typer.Option(False, "--json", help="Print the query summary as JSON on stdout."),
+    weights: Optional[str] = typer.Option(None, "--weights", help="Blending weights of the given channels, e.g. object=0.5,effect=0.5."),
+    T: int = typer.Option(100, "--T", min=1, help="Time points of generated trajectories."),
+) -> None:
+    import json
+    import sys
+
+    from affcli import query as q
+    from affcli.errors import InputError
+
+    agents = {k: Path(v) for k, v in _pairs(agent or [], "FILE", "--agent").items()}
+    w = None
+    if weights:
+        try:
+            w = {k: float(v) for k, v in _pairs([weights], "NUMBER", "--weights").items()}
+        except ValueError:
+            raise InputError(f"--weights expects NAME=NUMBER pairs, got {weights!r}") from None
+    if object_ is None and effect is None and not agents:
+        raise InputError("give at least one of --object, --effect, --agent NAME=FILE to condition on")
+    if checkpoint is None:
+        from affcli.checkpoint import newest_run
+
+        checkpoint = newest_run()
+        print(f"affcli: using checkpoint {checkpoint}", file=sys.stderr)
+    predictor = q.load(checkpoint)
+    given = q.given_from_files(predictor, object_, effect, agents)
+    pred = predictor.predict(given, want, w, T)
+    if out is not None:
+        pred.save(out)
+    summary = pred.summary()
+    if as_json:
+        print(json.dumps(summary, indent=1))
+        return
+    from rich.table import Table
+
+    from affcli.cli.console import stdout_console
+
+    table = Table(title=f"given {'+'.join(summary['given'])} (weights {', '.join(f'{k}={v:.2f}' for k, v in summary['weights'].items())})")
+    for col in ("channel", "shape", "mean std", "ambiguous"):
+        table.add_column(col)
+    for c, r in summary["outputs"].items():
+        table.add_row(c, "x".join(map(str, r["shape"])), f"{r['mean_std']:.4g}", "yes" if r["ambiguous"] else "no")
+    stdout_console().print(table)
+    if out is not None:
+        print(f"wrote {out}/")
+    elif not as_json:
+        print("(use --out DIR to save the generated arrays)")

@@ -1,0 +1,37 @@
+"""`affcli train DATASET`: fit the blended CNMP and write checkpoints."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+HELP = "Train the blended multi-channel CNMP on a dataset's training split (checkpoints, metrics, latents)."
+
+
+def train(
+    dataset: Path = typer.Argument(..., help="Dataset store made by `affcli collect` (e.g. datasets/insert.zarr)."),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", help="Run folder (default checkpoints/DATASET_NAME)."),
+    steps: Optional[int] = typer.Option(None, "--steps", min=1, help="Total optimiser steps (a resumed run continues up to it)."),
+    batch_size: Optional[int] = typer.Option(None, "--batch-size", min=1, help="Affordance tuples per step."),
+    lr: Optional[float] = typer.Option(None, "--lr", help="Adam learning rate."),
+    seed: Optional[int] = typer.Option(None, "--seed", help="Seed of initialisation and sampling: same seed, same model."),
+    config: Optional[Path] = typer.Option(None, "--config", help="TOML with [model] and [train] tables (flags override it)."),
+    resume: bool = typer.Option(False, "--resume", help="Continue the run in --out from its last checkpoint."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing run folder."),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress line."),
+) -> None:
+    from affcli.cli.console import echo_checkpoint
+    from affcli.model.config import load_config_file
+    from affcli.train import TrainRun, train as run_train
+
+    mcfg, tcfg = load_config_file(config)
+    for name, value in (("steps", steps), ("batch_size", batch_size), ("lr", lr), ("seed", seed)):
+        if value is not None:
+            setattr(tcfg, name, value)
+    if resume and any(v is not None for v in (batch_size, lr, seed, config)):
+        typer.echo("affcli: --resume continues with the run's own configuration; only --steps is taken from the command line", err=True)
+    path = run_train(TrainRun(dataset, out, mcfg, tcfg, resume, overwrite), progress=not quiet,
+                     steps_override=steps if resume else None)
+    echo_checkpoint(path)

@@ -1,0 +1,190 @@
+"""Training and evaluation batches of affordance tuples, built with vectorised numpy indexing.
+
+A batch holds, per sample (one tuple): the normalised object image, for every trajectory channel a
+set of observation points (t, y) and target points, which channels the tuple has (`present`, the
+loss mask) and the blending weights (`weights`, zero for channels not given to the encoders).
+
+Within a tuple, one "anchor" rollout is drawn; the object image and the effect come from it, its
+agent uses it, and every other agent of the tuple contributes a random one of its own rollouts.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from affcli.data.normalize import Normalizer
+from affcli.data.tuples import TupleSet
+from affcli.errors import InputError
+from affcli.model.config import Channels
+
+
+@dataclass
+class Batch:
+    image: torch.Tensor  # (B, 1, H, W) normalised depth
+    obs_t: dict[str, torch.Tensor]  # channel -> (B, n_obs, 1) observation times in [0, 1]
+    obs_y: dict[str, torch.Tensor]  # channel -> (B, n_obs, d) normalised values
+    obs_mask: dict[str, torch.Tensor]  # channel -> (B, n_obs) 1 for a real observation, 0 padding
+    tgt_t: dict[str, torch.Tensor]  # channel -> (B, K, 1)
+    tgt_y: dict[str, torch.Tensor]  # channel -> (B, K, d)
+    present: torch.Tensor  # (B, C) 1 where the tuple has the channel (loss mask)
+    weights: torch.Tensor  # (B, C) blending weights: ≥ 0, sum 1 per row, 0 for channels not given
+
+    def to(self, device) -> Batch:
+        move = lambda d: {k: v.to(device) for k, v in d.items()}  # noqa: E731
+        return Batch(self.image.to(device), move(self.obs_t), move(self.obs_y), move(self.obs_mask),
+                     move(self.tgt_t), move(self.tgt_y), self.present.to(device), self.weights.to(device))
+
+
+def blend_weights(given: np.ndarray, agent_cols: np.ndarray, raw: np.ndarray | None = None) -> np.ndarray:
+    """Per-channel weights of the paper's two-level convex blend, for rows of given channels.
+
+    given: (B, C) bool. agent_cols: (C,) bool, the agent channels. raw: (B, C) positive numbers
+    (random for training); None gives the query-time equal weights. Agents are combined into L^a
+    with weights raw_r / sum(raw_agents); then L^F = p^a L^a + p^e L^e + p^o L^o with the groups'
+    raw numbers (the action group uses the mean raw of its agents) normalised over present groups.
+    Returns (B, C) float32 weights that sum to 1 over each row's given channels.
+    """
+    raw = np.ones(given.shape) if raw is None else raw
+    r = np.where(given, raw, 0.0)
+    agents = r * agent_cols
+    n_agents = (given & agent_cols).sum(axis=1, keepdims=True)
+    agent_total = agents.sum(axis=1, keepdims=True)
+    p_r = np.divide(agents, agent_total, out=np.zeros_like(agents), where=agent_total > 0)
+    group_action = np.divide(agent_total, n_agents, out=np.zeros_like(agent_total), where=n_agents > 0)
+    others = r * ~agent_cols  # object and effect are groups of their own
+    total = others.sum(axis=1, keepdims=True) + group_action
+    if (total <= 0).any():
+        raise InputError("a sample has no given channel to blend")
+    return ((others + group_action * p_r) / total).astype(np.float32)
+
+
+class Sampler:
+    """Draws batches from one or more tuple sets (e.g. new demonstration + replay) in set proportions."""
+
+    def __init__(self, sources: list[tuple[TupleSet, float]], channels: Channels, norm: Normalizer):
+        self.channels = channels
+        self.names = channels.names
+        self.agent_cols = np.array([n not in ("object", "effect") for n in self.names])
+        total = sum(w for _, w in sources)
+        self.sources = [(_Prepared(ts, channels, norm), w / total) for ts, w in sources if w > 0]
+        if not self.sources:
+            raise InputError("no tuples to sample from")
+
+    def draw(self, rng: np.random.Generator, batch_size: int, max_obs: int, n_targets: int, keep_prob: float) -> Batch:
+        """A training batch: random tuples, random channel subsets, random convex blending weights."""
+        parts = []
+        for (src, _), b in zip(self.sources, _split_counts(batch_size, [w for _, w in self.sources])):
+            if b:
+                tup = rng.integers(src.n, size=b)
+                parts.append(src.gather(tup, rng))
+        rows, present = _concat(parts)
+        B, C = present.shape
+        keep = present & (rng.random((B, C)) < keep_prob)
+        none = ~keep.any(axis=1)
+        forced = np.argmax(rng.random((B, C)) * present, axis=1)  # a random present channel
+        keep[none, forced[none]] = True
+        weights = blend_weights(keep, self.agent_cols, rng.random((B, C)) + 1e-3)
+        n_obs = rng.integers(1, max_obs + 1, size=(B, C))
+        obs_idx = rng.integers(self.channels.T, size=(B, C, max_obs))
+        tgt_idx = rng.integers(self.channels.T, size=(B, C, n_targets))
+        return self._assemble(rows, present, weights, n_obs, obs_idx, tgt_idx)
+
+    def fixed(self, ts_index: int, given: list[str], rng: np.random.Generator, n_obs: int) -> Batch:
+        """Every tuple of source `ts_index` once, with `given` channels (where present) at equal
+        weights, n_obs random observations each and the whole time grid as targets (evaluation)."""
+        src = self.sources[ts_index][0]
+        rows, present = src.gather(np.arange(src.n), rng)
+        given_cols = np.array([n in given for n in self.names])
+        keep = present & given_cols
+        usable = keep.any(axis=1)
+        rows, present, keep = {k: v[usable] for k, v in rows.items()}, present[usable], keep[usable]
+        B, C = present.shape
+        T = self.channels.T
+        weights = blend_weights(keep, self.agent_cols)
+        obs_idx = np.argsort(rng.random((B, C, T)), axis=-1)[..., :n_obs]  # distinct times per channel
+        tgt_idx = np.broadcast_to(np.arange(T), (B, C, T))
+        return self._assemble(rows, present, weights, np.full((B, C), n_obs), obs_idx, tgt_idx)
+
+    def _assemble(self, rows, present, weights, n_obs, obs_idx, tgt_idx) -> Batch:
+        T, max_obs = self.channels.T, obs_idx.shape[-1]
+        b = np.arange(len(present))[:, None]
+        obs_t, obs_y, obs_mask, tgt_t, tgt_y = {}, {}, {}, {}, {}
+        for c, name in enumerate(self.names):
+            if name == "object":
+                continue
+            y = rows[name]  # (B, T, d) normalised full trajectories
+            oi, ti = obs_idx[:, c], tgt_idx[:, c]
+            obs_t[name] = torch.from_numpy((oi / (T - 1)).astype(np.float32)[..., None])
+            obs_y[name] = torch.from_numpy(y[b, oi])
+            obs_mask[name] = torch.from_numpy((np.arange(max_obs)[None] < n_obs[:, c:c + 1]).astype(np.float32))
+            tgt_t[name] = torch.from_numpy((ti / (T - 1)).astype(np.float32)[..., None])
+            tgt_y[name] = torch.from_numpy(np.ascontiguousarray(y[b, ti]))
+        return Batch(torch.from_numpy(rows["object"]), obs_t, obs_y, obs_mask, tgt_t, tgt_y,
+                     torch.from_numpy(present.astype(np.float32)), torch.from_numpy(weights))
+
+    def n_tuples(self, ts_index: int = 0) -> int:
+        return self.sources[ts_index][0].n
+
+
+class _Prepared:
+    """One tuple set with its arrays normalised once and its agents mapped to the model's channels."""
+
+    def __init__(self, ts: TupleSet, channels: Channels, norm: Normalizer):
+        ro = ts.rollouts
+        unknown = [a for a in ro.agents if a not in dict(channels.agents)]
+        if unknown:
+            raise InputError(f"{ro.path}: agents {unknown} are not channels of this model ({[a for a, _ in channels.agents]})")
+        if tuple(ro.depth.shape[1:]) != tuple(channels.image_size) or ro.effect.shape[-1] != channels.effect_dim \
+                or ro.effect.shape[1] != channels.T:
+            raise InputError(f"{ro.path}: images {ro.depth.shape[1:]}, effect {ro.effect.shape[1:]} do not match the "
+                             f"model's {tuple(channels.image_size)}, ({channels.T}, {channels.effect_dim})")
+        self.ts, self.n = ts, ts.n
+        self.depth = norm.norm("object", ro.depth[..., None])[:, None, :, :, 0]  # (N, 1, H, W)
+        self.traj = {"effect": norm.norm("effect", ro.effect)}
+        for a, dof in channels.agents:
+            if a in ro.joints:
+                if ro.joints[a].shape[-1] != dof:
+                    raise InputError(f"{ro.path}: agent {a} has {ro.joints[a].shape[-1]} dof, the model {dof}")
+                self.traj[a] = norm.norm(a, ro.joints[a]) if a in norm.mean else ro.joints[a]
+        self.agent_code = [ro.agents.index(a) if a in ro.agents else -1 for a, _ in channels.agents]
+        self.agent_names = [a for a, _ in channels.agents]
+        self.dofs, self.T = dict(channels.agents), channels.T
+        self.flat, self.flat_counts = ts.all_members
+        self.row_agent = ro.agent
+
+    def gather(self, tup: np.ndarray, rng: np.random.Generator) -> tuple[dict[str, np.ndarray], np.ndarray]:
+        """Rows of every channel for tuples `tup` (B,): (channel -> (B, ...) arrays, present (B, C))."""
+        B = len(tup)
+        anchor = self.flat[tup, (rng.random(B) * self.flat_counts[tup]).astype(np.int64)]
+        rows = {"object": self.depth[anchor], "effect": self.traj["effect"][anchor]}
+        present = [np.ones(B, bool), np.ones(B, bool)]
+        for a, code in zip(self.agent_names, self.agent_code):
+            u = rng.random(B)  # drawn for every agent, present or not, so the stream is layout-independent
+            if code < 0:
+                present.append(np.zeros(B, bool))
+                rows[a] = np.zeros((B, self.T, self.dofs[a]), np.float32)  # masked out: never read
+                continue
+            count = self.ts.counts[tup, code]
+            pick = self.ts.members[tup, code, (u * np.maximum(count, 1)).astype(np.int64)]
+            pick = np.where(self.row_agent[anchor] == code, anchor, pick)
+            has = count > 0
+            present.append(has)
+            rows[a] = self.traj[a][np.where(has, pick, anchor)]
+        return rows, np.stack(present, axis=1)
+
+
+def _split_counts(total: int, weights: list[float]) -> list[int]:
+    """Integers summing to total, proportional to weights (largest remainder)."""
+    exact = np.array(weights) * total
+    counts = np.floor(exact).astype(int)
+    for i in np.argsort(-(exact - counts))[: total - counts.sum()]:
+        counts[i] += 1
+    return counts.tolist()
+
+
+def _concat(parts):
+    rows = {k: np.concatenate([p[0][k] for p in parts]) for k in parts[0][0]}
+    return rows, np.concatenate([p[1] for p in parts])

@@ -1,0 +1,135 @@
+"""Affordance tuples (DESIGN §2): rollouts that share object, task and outcome, possibly from several
+agents, are equivalent; training samples whole tuples so that the model learns one latent for all of
+them. This module loads a dataset store into memory and groups its rows into tuples.
+
+Datasets of this project are small (hundreds to a few thousand rollouts of 64x64 images and
+100-step trajectories), so everything is held in memory as numpy arrays.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from affcli.errors import InputError, StoreError
+
+ROW_KEYS = ("agent", "action", "object", "outcome")  # int row arrays a tuple key may use
+
+
+@dataclass
+class Rollouts:
+    """All committed rows of one dataset store, in memory."""
+
+    path: Path
+    manifest: dict
+    agents: list[str]  # agent names in the manifest's order (codes of `agent`)
+    agent: np.ndarray  # (N,) int agent code
+    action: np.ndarray  # (N,) int
+    object: np.ndarray  # (N,) int object index into manifest["objects"]
+    outcome: np.ndarray  # (N,) int
+    effect: np.ndarray  # (N, T, d_effect) physical units
+    depth: np.ndarray  # (N, H, W) metres
+    joints: dict[str, np.ndarray]  # agent -> (N, T, dof); rows of other agents are zeros
+    extras: dict[str, np.ndarray] = field(default_factory=dict)  # scenario arrays, (N, ...)
+
+    @property
+    def n(self) -> int:
+        return len(self.agent)
+
+    def train_mask(self) -> np.ndarray:
+        """(N,) bool: rows of the training split. Object split from the manifest; a scenario may
+        also store a per-row `split` extra (0 train, 1 test) for held-out tasks of the same object."""
+        splits = np.array([o.get("split", "train") == "train" for o in self.manifest["objects"]], bool)
+        mask = splits[self.object]
+        if "split" in self.extras:
+            mask &= self.extras["split"].reshape(self.n) == 0
+        return mask
+
+
+def load_rollouts(path: str | Path) -> Rollouts:
+    """Read a complete dataset store into memory (StoreError if it is missing, unfinished or corrupt)."""
+    from affcli.data.store import DatasetStore
+
+    store = DatasetStore.open(path)
+    if not store.complete:
+        raise StoreError(f"{store.path} is not complete (status {store.manifest.get('status')!r}); "
+                         "re-run its collect command to finish it")
+    manifest = store.manifest
+    agents = list(manifest["agents"])
+    try:
+        arrays = {name: store.read(name) for name in store.specs}
+    except Exception as err:  # a chunk that went missing or is unreadable
+        raise StoreError(f"{store.path}: cannot read its arrays ({err}); run `affcli dataset validate`") from None
+    for name, a in arrays.items():
+        if a.dtype.kind == "f" and not np.isfinite(a).all():
+            raise StoreError(f"{store.path}: array {name} holds NaN or inf values")
+    known = {"seed", "effect", "depth", *ROW_KEYS, *(f"joints/{a}" for a in agents)}
+    return Rollouts(
+        path=store.path, manifest=manifest, agents=agents,
+        **{k: arrays[k].astype(np.int64) for k in ROW_KEYS},
+        effect=arrays["effect"], depth=arrays["depth"],
+        joints={a: arrays[f"joints/{a}"] for a in agents},
+        extras={k: v for k, v in arrays.items() if k not in known},
+    )
+
+
+@dataclass
+class TupleSet:
+    """Rows grouped into affordance tuples. members[i, a] lists tuple i's rows of agent a."""
+
+    rollouts: Rollouts
+    members: np.ndarray  # (n_tuples, n_agents, max_members) row indices, -1 = padding
+    counts: np.ndarray  # (n_tuples, n_agents) number of rows per agent
+    keys: list[dict]  # per tuple: the values it was grouped by (object, outcome, ...)
+
+    @property
+    def n(self) -> int:
+        return len(self.keys)
+
+    @property
+    def all_members(self) -> tuple[np.ndarray, np.ndarray]:
+        """((n_tuples, max_total) rows of any agent, -1 padded; (n_tuples,) counts)."""
+        flat = self.members.reshape(self.n, -1)
+        order = np.argsort(flat < 0, axis=1, kind="stable")  # valid rows first
+        flat = np.take_along_axis(flat, order, axis=1)
+        return flat, self.counts.sum(axis=1)
+
+
+def tuple_keys(ro: Rollouts) -> list[str]:
+    keys = list(ro.manifest.get("tuple_by", ["object", "outcome"]))
+    for k in keys:
+        if k != "rollout" and k not in ROW_KEYS and k not in ro.extras:
+            raise StoreError(f"{ro.path}: manifest groups tuples by {k!r}, which the dataset does not store")
+    return keys
+
+
+def build_tuples(ro: Rollouts, rows: np.ndarray | None = None) -> TupleSet:
+    """Group the given rows (default: all) into tuples by the manifest's `tuple_by` keys."""
+    rows = np.arange(ro.n) if rows is None else np.asarray(rows, np.int64)
+    if rows.size == 0:
+        raise InputError(f"{ro.path}: no rollouts to build tuples from (empty split?)")
+    keys = tuple_keys(ro)
+    columns = []
+    for k in keys:
+        if k == "rollout":
+            columns.append(rows)
+        elif k in ROW_KEYS:
+            columns.append(getattr(ro, k)[rows])
+        else:
+            columns.append(np.round(ro.extras[k][rows].reshape(len(rows), -1)[:, 0]).astype(np.int64))
+    table = np.stack(columns, axis=1)  # (n_rows, n_keys)
+    uniq, inverse = np.unique(table, axis=0, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    n_agents = len(ro.agents)
+    counts = np.zeros((len(uniq), n_agents), np.int64)
+    np.add.at(counts, (inverse, ro.agent[rows]), 1)
+    members = np.full((len(uniq), n_agents, max(1, counts.max())), -1, np.int64)
+    fill = np.zeros_like(counts)
+    for r, g in zip(rows, inverse):  # once per dataset, not in the training loop
+        a = ro.agent[r]
+        members[g, a, fill[g, a]] = r
+        fill[g, a] += 1
+    key_dicts = [{k: int(v) for k, v in zip(keys, u)} for u in uniq]
+    return TupleSet(ro, members, counts, key_dicts)

@@ -1,0 +1,155 @@
+"""The blended multi-channel Conditional Neural Movement Primitive (paper §III-B, DESIGN §4).
+
+encode: every channel -> a latent of size Z (trajectory channels: an MLP over (t, y) observation
+points, averaged over the points; the object: a CNN over the normalised depth image).
+blend:  L^F = sum_c w_c L_c with convex weights (random in training, equal at query time).
+decode: per channel (L^F, t_target) -> mean and std (softplus + floor); the image decoder gives a
+mean and a std per pixel. Loss: Gaussian NLL per predicted number, averaged over a channel's
+targets, summed over the channels the tuple has.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+from affcli.data.sampler import Batch
+from affcli.model.config import Channels, ModelConfig
+
+LOG_2PI = math.log(2 * math.pi)
+
+
+def mlp(d_in: int, hidden: int, d_out: int, layers: int) -> nn.Sequential:
+    dims = [d_in] + [hidden] * (layers - 1) + [d_out]
+    mods: list[nn.Module] = []
+    for i, (a, b) in enumerate(zip(dims[:-1], dims[1:])):
+        mods.append(nn.Linear(a, b))
+        if i < len(dims) - 2:
+            mods.append(nn.ReLU())
+    return nn.Sequential(*mods)
+
+
+class TrajEncoder(nn.Module):
+    """(t, y) observation points -> one latent: MLP per point, masked mean over the points."""
+
+    def __init__(self, dim: int, cfg: ModelConfig):
+        super().__init__()
+        self.net = mlp(1 + dim, cfg.hidden, cfg.latent, cfg.layers)
+
+    def forward(self, t: torch.Tensor, y: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        # t (B, n, 1), y (B, n, d), mask (B, n) -> (B, Z)
+        h = self.net(torch.cat([t, y], dim=-1))  # (B, n, Z)
+        m = mask.unsqueeze(-1)
+        return (h * m).sum(dim=1) / m.sum(dim=1).clamp(min=1.0)
+
+
+class TrajDecoder(nn.Module):
+    """(L^F, t) -> mean, std of the channel's value at t."""
+
+    def __init__(self, dim: int, cfg: ModelConfig):
+        super().__init__()
+        self.net = mlp(cfg.latent + 1, cfg.hidden, 2 * dim, cfg.layers)
+        self.floor = cfg.std_floor
+
+    def forward(self, latent: torch.Tensor, t: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        # latent (B, Z), t (B, K, 1) -> mean, std (B, K, d)
+        z = latent.unsqueeze(1).expand(-1, t.shape[1], -1)
+        mean, raw = self.net(torch.cat([z, t], dim=-1)).chunk(2, dim=-1)
+        return mean, F.softplus(raw) + self.floor
+
+
+class ImageEncoder(nn.Module):
+    """Normalised depth image -> latent: three stride-2 convolutions, then a linear layer."""
+
+    def __init__(self, size: tuple[int, int], cfg: ModelConfig):
+        super().__init__()
+        c1, c2, c3 = cfg.conv_channels
+        self.conv = nn.Sequential(
+            nn.Conv2d(1, c1, 4, 2, 1), nn.ReLU(),
+            nn.Conv2d(c1, c2, 4, 2, 1), nn.ReLU(),
+            nn.Conv2d(c2, c3, 4, 2, 1), nn.ReLU(),
+        )
+        self.fc = nn.Linear(c3 * (size[0] // 8) * (size[1] // 8), cfg.latent)
+
+    def forward(self, image: torch.Tensor) -> torch.Tensor:
+        # image (B, 1, H, W) -> (B, Z)
+        return self.fc(self.conv(image).flatten(1))
+
+
+class ImageDecoder(nn.Module):
+    """L^F -> per-pixel mean and std of the normalised depth image (mirror of the encoder)."""
+
+    def __init__(self, size: tuple[int, int], cfg: ModelConfig):
+        super().__init__()
+        c1, c2, c3 = cfg.conv_channels
+        self.base = (c3, size[0] // 8, size[1] // 8)
+        self.fc = nn.Linear(cfg.latent, c3 * self.base[1] * self.base[2])
+        self.deconv = nn.Sequential(
+            nn.ReLU(),
+            nn.ConvTranspose2d(c3, c2, 4, 2, 1), nn.ReLU(),
+            nn.ConvTranspose2d(c2, c1, 4, 2, 1), nn.ReLU(),
+            nn.ConvTranspose2d(c1, 2, 4, 2, 1),
+        )
+        self.floor = cfg.std_floor
+
+    def forward(self, latent: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        # latent (B, Z) -> mean, std (B, 1, H, W)
+        mean, raw = self.deconv(self.fc(latent).view(-1, *self.base)).chunk(2, dim=1)
+        return mean, F.softplus(raw) + self.floor
+
+
+def gaussian_nll(y: torch.Tensor, mean: torch.Tensor, std: torch.Tensor) -> torch.Tensor:
+    """Per-sample NLL averaged over every axis but the first: (B, ...) -> (B,)."""
+    nll = 0.5 * LOG_2PI + torch.log(std) + 0.5 * ((y - mean) / std) ** 2
+    return nll.flatten(1).mean(dim=1)
+
+
+class BlendedCNMP(nn.Module):
+    def __init__(self, channels: Channels, cfg: ModelConfig):
+        super().__init__()
+        self.channels, self.cfg = channels, cfg.validate(channels)
+        self.names = channels.names
+        self.object_encoder = ImageEncoder(channels.image_size, cfg)
+        self.object_decoder = ImageDecoder(channels.image_size, cfg)
+        self.encoders = nn.ModuleDict({c: TrajEncoder(d, cfg) for c, d in channels.traj.items()})
+        self.decoders = nn.ModuleDict({c: TrajDecoder(d, cfg) for c, d in channels.traj.items()})
+
+    def encode(self, image: torch.Tensor | None, obs_t: dict, obs_y: dict, obs_mask: dict, weights: torch.Tensor) -> torch.Tensor:
+        """Blended latent L^F (B, Z). weights (B, C) in self.names order; a channel whose weight
+        column is all zero may be left out of the inputs (it is not encoded)."""
+        used = weights.abs().sum(dim=0) > 0  # (C,)
+        latent = torch.zeros(weights.shape[0], self.cfg.latent, device=weights.device)
+        for c, name in enumerate(self.names):
+            if not used[c]:
+                continue
+            if name == "object":
+                z = self.object_encoder(image)
+            else:
+                z = self.encoders[name](obs_t[name], obs_y[name], obs_mask[name])
+            latent = latent + weights[:, c:c + 1] * z
+        return latent
+
+    def decode(self, latent: torch.Tensor, tgt_t: dict, want: list[str]) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
+        """Mean and std of every wanted channel: object (B, 1, H, W), trajectories (B, K, d)."""
+        out = {}
+        for name in want:
+            out[name] = self.object_decoder(latent) if name == "object" else self.decoders[name](latent, tgt_t[name])
+        return out
+
+    def loss(self, batch: Batch) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """Total loss and the per-channel mean NLL over the samples that have the channel."""
+        latent = self.encode(batch.image, batch.obs_t, batch.obs_y, batch.obs_mask, batch.weights)
+        pred = self.decode(latent, batch.tgt_t, self.names)
+        total = torch.zeros((), device=latent.device)
+        per = {}
+        B = latent.shape[0]
+        for c, name in enumerate(self.names):
+            y = batch.image if name == "object" else batch.tgt_y[name]
+            nll = gaussian_nll(y, *pred[name])  # (B,)
+            mask = batch.present[:, c]
+            total = total + (nll * mask).sum() / B
+            per[name] = ((nll * mask).sum() / mask.sum().clamp(min=1.0)).detach()
+        return total, per

@@ -1,0 +1,135 @@
+"""Configurations of the blended multi-channel CNMP and of its training, as validated dataclasses.
+
+The channel layout (`Channels`) comes from a dataset's manifest; ModelConfig and TrainConfig are the
+user's choices (a TOML file with [model] and [train] tables, or command-line flags).
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+
+from affcli.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class Channels:
+    """What the model reads and writes: the object image, the effect and one trajectory per agent."""
+
+    image_size: tuple[int, int]  # (H, W) of the object depth image
+    effect_dim: int  # d of the effect trajectory (3 for force or displacement)
+    agents: tuple[tuple[str, int], ...]  # ((agent name, dof), ...) in the manifest's order
+    T: int  # time points per trajectory in the dataset (uniform on t in [0, 1])
+    effect_units: str = ""
+
+    @property
+    def names(self) -> list[str]:
+        """Channel order used in every tensor with a channel axis: object, effect, agents..."""
+        return ["object", "effect", *(a for a, _ in self.agents)]
+
+    @property
+    def traj(self) -> dict[str, int]:
+        """Trajectory channels and their dims."""
+        return {"effect": self.effect_dim, **dict(self.agents)}
+
+    @classmethod
+    def from_manifest(cls, m: dict) -> Channels:
+        return cls(tuple(m["image_size"]), int(m["effect"]["dim"]),
+                   tuple((a, int(e["dof"])) for a, e in m["agents"].items()), int(m["T"]),
+                   m["effect"].get("units", ""))
+
+    def to_json(self) -> dict:
+        return {"image_size": list(self.image_size), "effect_dim": self.effect_dim,
+                "agents": [list(a) for a in self.agents], "T": self.T, "effect_units": self.effect_units}
+
+    @classmethod
+    def from_json(cls, obj: dict) -> Channels:
+        return cls(tuple(obj["image_size"]), int(obj["effect_dim"]), tuple((a, int(d)) for a, d in obj["agents"]),
+                   int(obj["T"]), obj.get("effect_units", ""))
+
+
+@dataclass
+class ModelConfig:
+    latent: int = 128  # size of every channel's latent and of the blended L^F
+    hidden: int = 128  # width of the trajectory encoder/decoder MLPs
+    layers: int = 3  # linear layers per trajectory encoder and decoder
+    conv_channels: tuple[int, int, int] = (16, 32, 64)  # image encoder/decoder feature maps (3 stride-2 stages)
+    std_floor: float = 0.01  # added to softplus(raw std), in normalised units: keeps the NLL finite
+
+    def validate(self, channels: Channels | None = None) -> ModelConfig:
+        for name in ("latent", "hidden", "layers"):
+            if int(getattr(self, name)) < 1:
+                raise ConfigError(f"model.{name} must be ≥ 1, got {getattr(self, name)}")
+        if len(self.conv_channels) != 3 or min(self.conv_channels) < 1:
+            raise ConfigError(f"model.conv_channels must be three positive ints, got {self.conv_channels}")
+        if not 0 < self.std_floor < 1:
+            raise ConfigError(f"model.std_floor must be in (0, 1), got {self.std_floor}")
+        if channels is not None and any(s % 8 for s in channels.image_size):
+            raise ConfigError(f"image size {channels.image_size} must be divisible by 8 (three stride-2 stages)")
+        self.conv_channels = tuple(int(c) for c in self.conv_channels)
+        return self
+
+
+@dataclass
+class TrainConfig:
+    steps: int = 4000  # optimiser steps in total (a resumed run continues up to this)
+    batch_size: int = 64  # affordance tuples per step
+    lr: float = 1e-3  # Adam learning rate (the CNMP papers use 1e-4 with batch 1; we batch 64)
+    max_obs: int = 10  # observations per trajectory channel: uniform in 1..max_obs per sample
+    n_targets: int = 25  # target time points per trajectory channel per sample
+    keep_prob: float = 0.5  # channel dropping: each present channel is kept with this probability
+    # (a sample that would keep none keeps one at random), so every non-empty subset is seen
+    eval_every: int = 250  # steps between held-out evaluations (progress line + metrics.jsonl)
+    checkpoint_every: int = 1000  # steps between checkpoints (one is always written at the end)
+    latents_every: int = 500  # steps between dumps of every training tuple's latent (0 = never)
+    seed: int = 0
+    device: str = "auto"  # auto = cuda when available, else cpu
+    threads: int = 0  # torch CPU threads (0 = torch's default)
+
+    def validate(self) -> TrainConfig:
+        for name in ("steps", "batch_size", "max_obs", "n_targets", "eval_every", "checkpoint_every"):
+            if int(getattr(self, name)) < 1:
+                raise ConfigError(f"train.{name} must be ≥ 1, got {getattr(self, name)}")
+        if self.latents_every < 0 or self.threads < 0:
+            raise ConfigError("train.latents_every and train.threads must be ≥ 0")
+        if not 0 < self.lr < 1:
+            raise ConfigError(f"train.lr must be in (0, 1), got {self.lr}")
+        if not 0 < self.keep_prob <= 1:
+            raise ConfigError(f"train.keep_prob must be in (0, 1], got {self.keep_prob}")
+        if self.device not in ("auto", "cpu", "cuda"):
+            raise ConfigError(f"train.device must be auto, cpu or cuda, got {self.device!r}")
+        return self
+
+
+def from_dict(cls, obj: dict, where: str):
+    """A dataclass from a dict, refusing unknown keys (a typo must not be silently ignored)."""
+    names = {f.name for f in fields(cls)}
+    unknown = sorted(set(obj) - names)
+    if unknown:
+        raise ConfigError(f"{where}: unknown keys {unknown} (known: {sorted(names)})")
+    try:
+        return cls(**obj)
+    except TypeError as err:
+        raise ConfigError(f"{where}: {err}") from None
+
+
+def load_config_file(path: Path | None) -> tuple[ModelConfig, TrainConfig]:
+    """[model] and [train] tables of a TOML file (defaults for what it leaves out)."""
+    if path is None:
+        return ModelConfig(), TrainConfig()
+    try:
+        data = tomllib.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"config file {path} does not exist") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
+        raise ConfigError(f"config file {path} is not valid TOML: {err}") from None
+    unknown = sorted(set(data) - {"model", "train"})
+    if unknown:
+        raise ConfigError(f"{path}: unknown tables {unknown} (use [model] and [train])")
+    return (from_dict(ModelConfig, data.get("model", {}), f"{path} [model]"),
+            from_dict(TrainConfig, data.get("train", {}), f"{path} [train]"))
+
+
+def to_json(cfg) -> dict:
+    return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(cfg).items()}

@@ -1,0 +1,214 @@
+"""Generate missing channels from any non-empty subset of given ones (the Python API behind
+`affcli query`):
+
+    from affcli import query
+    p = query.load("checkpoints/roll")              # or query.load() for the newest run
+    out = p.predict({"object": depth, "effect": (t, y)}, want=["ur10"])
+    out["ur10"].mean, out["ur10"].std, out["ur10"].ambiguous
+
+Given trajectories are a full (T, d) array on uniform time or a (t (n,), y (n, d)) pair; the object is
+an (H, W) depth image in metres of the model's size (another size is refused, not resized: the model
+learnt metric depth at one resolution and resampling edges would invent depths).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from affcli import checkpoint
+from affcli.data.normalize import Normalizer
+from affcli.data.sampler import blend_weights
+from affcli.errors import InputError
+from affcli.io import Observation, as_observation, check_finite, write_image_png, write_npy
+from affcli.model.cnmp import BlendedCNMP
+from affcli.model.config import Channels, ModelConfig, from_dict
+
+DEFAULT_T = 100
+
+
+@dataclass
+class ChannelResult:
+    mean: np.ndarray  # trajectories (T, d) in physical units; the object (H, W) depth in metres
+    std: np.ndarray  # same shape
+    mean_std: float  # mean predicted std, physical units
+    mean_std_norm: float  # mean predicted std in normalised units (what `ambiguous` compares)
+    threshold: float | None  # ambiguity threshold in normalised units (from the checkpoint)
+
+    @property
+    def ambiguous(self) -> bool:
+        return self.threshold is not None and self.mean_std_norm > self.threshold
+
+
+@dataclass
+class Prediction:
+    given: list[str]
+    weights: dict[str, float]
+    outputs: dict[str, ChannelResult]
+    checkpoint: str
+
+    def __getitem__(self, channel: str) -> ChannelResult:
+        return self.outputs[channel]
+
+    def summary(self) -> dict:
+        return {
+            "checkpoint": self.checkpoint, "given": self.given, "wanted": list(self.outputs),
+            "weights": self.weights,
+            "outputs": {c: {"shape": list(r.mean.shape), "mean_std": r.mean_std, "mean_std_normalised": r.mean_std_norm,
+                            "ambiguity_threshold": r.threshold, "ambiguous": r.ambiguous} for c, r in self.outputs.items()},
+        }
+
+    def save(self, out: Path) -> list[Path]:
+        """NAME.npy + NAME_std.npy per trajectory; object.png (16-bit mm), object.npy, object_std.npy; query.json."""
+        out.mkdir(parents=True, exist_ok=True)
+        written = []
+        for c, r in self.outputs.items():
+            write_npy(out / f"{c}.npy", r.mean)
+            write_npy(out / f"{c}_std.npy", r.std)
+            written += [out / f"{c}.npy", out / f"{c}_std.npy"]
+            if c == "object":
+                write_image_png(out / "object.png", r.mean)
+                written.append(out / "object.png")
+        tmp = out / f".query.json.tmp-{os.getpid()}"
+        tmp.write_text(json.dumps(self.summary(), indent=1))
+        os.replace(tmp, out / "query.json")
+        return written + [out / "query.json"]
+
+
+class Predictor:
+    def __init__(self, ckpt: checkpoint.Checkpoint):
+        meta = ckpt.meta
+        if meta.get("model_kind") != "blended-cnmp":
+            raise InputError(f"checkpoint {ckpt.path}: model kind {meta.get('model_kind')!r} is not supported by query")
+        try:
+            self.channels = Channels.from_json(meta["channels"])
+            self.norm = Normalizer.from_json(meta["norm"])
+            cfg = from_dict(ModelConfig, meta["model"], f"checkpoint {ckpt.path}")
+        except (KeyError, TypeError, ValueError) as err:
+            raise InputError(f"checkpoint {ckpt.path}: meta.json is incomplete ({err})") from None
+        self.model = BlendedCNMP(self.channels, cfg)
+        checkpoint.load_weights(self.model, ckpt)
+        self.model.eval()
+        self.path = ckpt.path
+        self.meta = meta
+        self.thresholds: dict[str, float] = meta.get("ambiguity", {})
+        self.names = self.channels.names
+        self.agent_cols = np.array([n not in ("object", "effect") for n in self.names])
+
+    # -- validation -----------------------------------------------------------------------------------
+    def _check_given(self, given: dict) -> dict:
+        if not given:
+            raise InputError("give at least one channel to condition on (object, effect or an agent)")
+        out = {}
+        for name, value in given.items():
+            if name not in self.names:
+                raise InputError(f"unknown channel {name!r}; this model has {self.names}")
+            if name == "object":
+                img = np.asarray(value, np.float32)
+                if img.shape != tuple(self.channels.image_size):
+                    raise InputError(f"object image has shape {img.shape}, the model expects {tuple(self.channels.image_size)} "
+                                     "(render it at the dataset's image_size; images are not resized)")
+                check_finite("object image", img)
+                out[name] = img
+            else:
+                out[name] = as_observation(name, value, self.channels.traj[name])
+        return out
+
+    def _want(self, want) -> list[str]:
+        if want is None or want == "all" or (isinstance(want, (list, tuple)) and "all" in want):
+            return list(self.names)
+        want = [want] if isinstance(want, str) else list(want)
+        unknown = [w for w in want if w not in self.names]
+        if unknown:
+            raise InputError(f"unknown wanted channel(s) {unknown}; choose from {self.names + ['all']}")
+        if not want:
+            raise InputError("want at least one channel")
+        return list(dict.fromkeys(want))
+
+    def _weights(self, given: list[str], weights: dict | None) -> np.ndarray:
+        mask = np.array([n in given for n in self.names])
+        if weights is None:
+            return blend_weights(mask[None], self.agent_cols)[0]
+        w = np.zeros(len(self.names), np.float32)
+        for k, v in weights.items():
+            if k not in given:
+                raise InputError(f"weight for {k!r}, which is not a given channel (given: {given})")
+            if not np.isfinite(v) or v < 0:
+                raise InputError(f"weight {k}={v} must be a finite number ≥ 0")
+            w[self.names.index(k)] = v
+        if w.sum() <= 0:
+            raise InputError("the blending weights must have a positive sum")
+        return w / w.sum()
+
+    # -- prediction -----------------------------------------------------------------------------------
+    def predict(self, given: dict, want=None, weights: dict | None = None, T: int = DEFAULT_T) -> Prediction:
+        return self.predict_many([given], want, weights, T)[0]
+
+    @torch.inference_mode()
+    def predict_many(self, givens: list[dict], want=None, weights: dict | None = None, T: int = DEFAULT_T) -> list[Prediction]:
+        """Many queries in one batched forward pass (they may give different channels)."""
+        if not givens:
+            return []
+        if int(T) < 1:
+            raise InputError(f"T must be ≥ 1, got {T}")
+        want = self._want(want)
+        checked = [self._check_given(g) for g in givens]
+        B, H, W = len(checked), *self.channels.image_size
+        w = np.stack([self._weights(list(g), weights) for g in checked])  # (B, C)
+        image = torch.zeros(B, 1, H, W)
+        obs_t, obs_y, obs_mask = {}, {}, {}
+        for name, dim in self.channels.traj.items():
+            n = max((len(g[name][0]) for g in checked if name in g), default=1)
+            t, y, m = np.zeros((B, n, 1), np.float32), np.zeros((B, n, dim), np.float32), np.zeros((B, n), np.float32)
+            for b, g in enumerate(checked):
+                if name in g:
+                    k = len(g[name][0])
+                    t[b, :k, 0], y[b, :k], m[b, :k] = g[name][0], self.norm.norm(name, g[name][1]), 1.0
+            obs_t[name], obs_y[name], obs_mask[name] = torch.from_numpy(t), torch.from_numpy(y), torch.from_numpy(m)
+        for b, g in enumerate(checked):
+            if "object" in g:
+                image[b, 0] = torch.from_numpy(self.norm.norm("object", g["object"][..., None])[..., 0])
+        grid = torch.linspace(0.0, 1.0, int(T)).view(1, -1, 1).expand(B, -1, -1) if T > 1 else torch.ones(B, 1, 1)
+        latent = self.model.encode(image, obs_t, obs_y, obs_mask, torch.from_numpy(w))
+        pred = self.model.decode(latent, {c: grid for c in self.channels.traj}, want)
+        results = []
+        for b, g in enumerate(checked):
+            outputs = {}
+            for c in want:
+                mean, std = (x[b].numpy() for x in pred[c])
+                if c == "object":
+                    mean, std = mean[0][..., None], std[0][..., None]  # (H, W, 1) for the scalar stats
+                std_norm = float(std.mean())
+                mean, std = self.norm.denorm(c, mean), self.norm.denorm_std(c, std)
+                if c == "object":
+                    mean, std = mean[..., 0], std[..., 0]
+                outputs[c] = ChannelResult(mean, std, float(std.mean()), std_norm, self.thresholds.get(c))
+            weights_used = {n: float(w[b, i]) for i, n in enumerate(self.names) if w[b, i] > 0}
+            results.append(Prediction(list(g), weights_used, outputs, str(self.path)))
+        return results
+
+
+def load(path: str | Path | None = None, root: Path = Path("checkpoints")) -> Predictor:
+    """A predictor from a checkpoint or run folder; None = the newest run under `root`."""
+    return Predictor(checkpoint.load(Path(path) if path is not None else checkpoint.newest_run(root)))
+
+
+def given_from_files(p: Predictor, object_path: Path | None, effect_path: Path | None, agent_paths: dict[str, Path]) -> dict:
+    """Read the CLI's input files into a `given` dict (each checked against the model's channels)."""
+    from affcli.io import read_image, read_trajectory
+
+    given: dict = {}
+    if object_path is not None:
+        given["object"] = read_image(object_path)
+    if effect_path is not None:
+        given["effect"] = read_trajectory(effect_path, p.channels.effect_dim)
+    for agent, path in agent_paths.items():
+        if agent not in p.channels.traj or agent == "effect":
+            raise InputError(f"unknown agent {agent!r}; this model's agents are {[a for a, _ in p.channels.agents]}")
+        given[agent] = read_trajectory(path, p.channels.traj[agent])
+    return given

@@ -1,0 +1,326 @@
+"""`affcli train`: fit the blended CNMP on a dataset's training split, with periodic held-out
+evaluation, metrics (metrics.jsonl), latent dumps (latents/) and atomic checkpoints.
+
+One training loop (`fit`) serves a new run, a resumed run and `affcli transfer`: a run is fully
+described by its meta (configs, channels, normalisation, data sources with their mixing weights),
+so resuming rebuilds the same sampler and continues the same random stream bit for bit.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from affcli import checkpoint
+from affcli.data.normalize import Normalizer
+from affcli.data.sampler import Batch, Sampler
+from affcli.data.tuples import Rollouts, TupleSet, build_tuples, load_rollouts
+from affcli.errors import ConfigError, InputError
+from affcli.model.cnmp import BlendedCNMP
+from affcli.model.config import Channels, ModelConfig, TrainConfig, from_dict, to_json
+
+MODEL_KIND = "blended-cnmp"
+EVAL_OBS = 5  # observations per given trajectory channel in held-out evaluation
+AMBIGUITY_QUANTILE = 0.9  # of the per-tuple predicted std with every channel given (training tuples)
+AMBIGUITY_FACTOR = 2.0  # a predicted std above factor x that quantile is flagged ambiguous
+
+
+@dataclass
+class TrainRun:
+    dataset: Path
+    out: Path | None = None  # run folder; default checkpoints/<dataset name>
+    model: ModelConfig = field(default_factory=ModelConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+    resume: bool = False
+    overwrite: bool = False
+
+
+def default_run_dir(dataset: Path) -> Path:
+    return Path("checkpoints") / Path(dataset).name.removesuffix(".zarr")
+
+
+# -- data ---------------------------------------------------------------------------------------------
+def dataset_hash(ro: Rollouts) -> str:
+    from affcli.data.store import config_hash
+
+    return config_hash(ro.manifest)
+
+
+def source_tuples(src: dict, cache: dict) -> TupleSet:
+    """The tuple set of one data source {path, rows: train|test|all, hash}, checked against its hash."""
+    path = src["path"]
+    if path not in cache:
+        cache[path] = load_rollouts(path)
+    ro = cache[path]
+    if src.get("hash") and dataset_hash(ro) != src["hash"]:
+        raise InputError(f"dataset {path} changed since this run started (manifest hash differs); "
+                         "train a new run instead of resuming")
+    mask = {"train": ro.train_mask(), "test": ~ro.train_mask(), "all": np.ones(ro.n, bool)}[src["rows"]]
+    rows = np.flatnonzero(mask)
+    if rows.size == 0:
+        raise InputError(f"dataset {path} has no {src['rows']} rollouts")
+    return build_tuples(ro, rows)
+
+
+@dataclass
+class Session:
+    """Everything the loop needs; built from a run's meta (plus a checkpoint when resuming)."""
+
+    meta: dict
+    model: BlendedCNMP
+    optimizer: torch.optim.Optimizer
+    sampler: Sampler
+    evaluator: Evaluator
+    rng: np.random.Generator
+    device: torch.device
+    step: int = 0
+
+
+def build_session(meta: dict, ckpt: checkpoint.Checkpoint | None = None, init_weights: checkpoint.Checkpoint | None = None) -> Session:
+    mcfg = from_dict(ModelConfig, meta["model"], "model config").validate()
+    tcfg = from_dict(TrainConfig, meta["train"], "train config").validate()
+    channels = Channels.from_json(meta["channels"])
+    norm = Normalizer.from_json(meta["norm"])
+    if tcfg.threads:
+        torch.set_num_threads(tcfg.threads)
+    device = torch.device("cuda" if tcfg.device in ("auto", "cuda") and torch.cuda.is_available() else "cpu")
+    if tcfg.device == "cuda" and device.type != "cuda":
+        raise ConfigError("train.device is cuda but no CUDA device is available")
+    torch.manual_seed(tcfg.seed)
+    model = BlendedCNMP(channels, mcfg)
+    for src in (init_weights, ckpt):
+        if src is not None:
+            checkpoint.load_weights(model, src)
+    model.to(device)
+    optimizer = torch.optim.Adam(model.parameters(), lr=tcfg.lr)
+    cache: dict = {}
+    sources = [(source_tuples(s, cache), float(s["weight"])) for s in meta["sources"]]
+    sampler = Sampler(sources, channels, norm)
+    evaluator = Evaluator({name: source_tuples(s, cache) for name, s in meta["eval_sets"].items()}, channels, norm, tcfg.seed)
+    rng = np.random.default_rng(tcfg.seed)
+    step = 0
+    if ckpt is not None:
+        if ckpt.optim is None:
+            raise InputError(f"checkpoint {ckpt.path} has no optimizer state: cannot resume from it")
+        optimizer.load_state_dict(ckpt.optim)
+        rng.bit_generator.state = ckpt.meta["rng"]
+        step = ckpt.step
+    return Session(meta, model, optimizer, sampler, evaluator, rng, device, step)
+
+
+def new_meta(dataset: Path, mcfg: ModelConfig, tcfg: TrainConfig) -> dict:
+    """Meta of a new training run on a dataset's training split (normalisation fitted on it)."""
+    ro = load_rollouts(dataset)
+    channels = Channels.from_manifest(ro.manifest)
+    mcfg.validate(channels)
+    tcfg.validate()
+    train_rows = np.flatnonzero(ro.train_mask())
+    if train_rows.size == 0:
+        raise InputError(f"dataset {dataset} has no training rollouts (every object is in the test split)")
+    src = {"path": str(Path(dataset).resolve()), "hash": dataset_hash(ro)}
+    eval_sets = {"train": {**src, "rows": "train"}}
+    if (~ro.train_mask()).any():
+        eval_sets["test"] = {**src, "rows": "test"}
+    return {
+        "model_kind": MODEL_KIND, "model": to_json(mcfg), "train": to_json(tcfg), "channels": channels.to_json(),
+        "norm": Normalizer.fit(ro, train_rows).to_json(), "scenario": ro.manifest["scenario"],
+        "dataset": src, "sources": [{**src, "rows": "train", "weight": 1.0}], "eval_sets": eval_sets,
+        "objects": [o["name"] for o in ro.manifest["objects"]], "outcomes": ro.manifest["outcomes"],
+        "parent": None, "step": 0,
+    }
+
+
+# -- evaluation ----------------------------------------------------------------------------------------
+class Evaluator:
+    """RMS reconstruction errors on fixed tuple sets, every channel given (physical units; the image
+    in normalised depth), with a fixed observation draw so numbers are comparable across steps."""
+
+    def __init__(self, sets: dict[str, TupleSet], channels: Channels, norm: Normalizer, seed: int):
+        self.names = list(sets)
+        self.sampler = Sampler([(ts, 1.0) for ts in sets.values()], channels, norm)
+        self.channels, self.norm, self.seed = channels, norm, seed
+
+    def batch(self, name: str, given: list[str] | None = None) -> Batch:
+        rng = np.random.default_rng([self.seed, 7, self.names.index(name)])
+        return self.sampler.fixed(self.names.index(name), given or self.channels.names, rng, EVAL_OBS)
+
+    @torch.no_grad()
+    def errors(self, model: BlendedCNMP, device) -> dict[str, dict[str, float]]:
+        out = {}
+        for name in self.names:
+            batch = self.batch(name).to(device)
+            pred = predict_batch(model, batch)
+            out[name] = rms_errors(pred, batch, self.channels, self.norm)
+        return out
+
+
+def predict_batch(model: BlendedCNMP, batch: Batch) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
+    latent = model.encode(batch.image, batch.obs_t, batch.obs_y, batch.obs_mask, batch.weights)
+    return model.decode(latent, batch.tgt_t, model.names)
+
+
+def rms_errors(pred: dict, batch: Batch, channels: Channels, norm: Normalizer) -> dict[str, float]:
+    """Per channel RMS of the predicted mean over the samples that have the channel."""
+    out = {}
+    for c, name in enumerate(channels.names):
+        mask = batch.present[:, c].bool().cpu().numpy()
+        if not mask.any():
+            continue
+        mean = pred[name][0].cpu().numpy()[mask]
+        true = (batch.image if name == "object" else batch.tgt_y[name]).cpu().numpy()[mask]
+        if name != "object":  # trajectories in physical units, the image in normalised depth
+            mean, true = norm.denorm(name, mean), norm.denorm(name, true)
+        out[name] = float(np.sqrt(np.mean((mean - true) ** 2)))
+    return out
+
+
+@torch.no_grad()
+def ambiguity_thresholds(model: BlendedCNMP, evaluator: Evaluator, device) -> dict[str, float]:
+    """Per channel: AMBIGUITY_FACTOR x the AMBIGUITY_QUANTILE of the per-tuple mean predicted std
+    (normalised units) on training tuples with every channel given: a query whose std is far above
+    what a fully conditioned training tuple gets has more than one plausible answer."""
+    batch = evaluator.batch("train").to(device)
+    pred = predict_batch(model, batch)
+    out = {}
+    for c, name in enumerate(model.names):
+        mask = batch.present[:, c].bool()
+        if mask.any():
+            std = pred[name][1][mask].flatten(1).mean(dim=1)
+            out[name] = float(AMBIGUITY_FACTOR * torch.quantile(std, AMBIGUITY_QUANTILE))
+    return out
+
+
+@torch.no_grad()
+def tuple_latents(model: BlendedCNMP, evaluator: Evaluator, device) -> np.ndarray:
+    batch = evaluator.batch("train").to(device)
+    return model.encode(batch.image, batch.obs_t, batch.obs_y, batch.obs_mask, batch.weights).cpu().numpy()
+
+
+# -- the loop ------------------------------------------------------------------------------------------
+def fit(s: Session, run_dir: Path, progress: bool = True) -> Path:
+    """Train from s.step to train.steps; returns the final checkpoint folder."""
+    tcfg = from_dict(TrainConfig, s.meta["train"], "train config")
+    _trim_logs(run_dir, s.step)
+    metrics = open(run_dir / "metrics.jsonl", "a")
+    last = None
+    t0 = time.perf_counter()
+    with _progress(progress, s.step, tcfg.steps) as bar:
+        task = bar.add_task("train", total=tcfg.steps, completed=s.step, loss="-", info="")
+        s.model.train()
+        while s.step < tcfg.steps:
+            batch = s.sampler.draw(s.rng, tcfg.batch_size, tcfg.max_obs, tcfg.n_targets, tcfg.keep_prob).to(s.device)
+            loss, per = s.model.loss(batch)
+            s.optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            s.optimizer.step()
+            s.step += 1
+            done = s.step == tcfg.steps
+            if s.step % tcfg.eval_every == 0 or done:
+                s.model.eval()
+                rms = s.evaluator.errors(s.model, s.device)
+                s.model.train()
+                rec = {"step": s.step, "loss": loss.item(), "nll": {k: float(v) for k, v in per.items()},
+                       "rms": rms, "elapsed_s": round(time.perf_counter() - t0, 2)}
+                metrics.write(json.dumps(rec) + "\n")
+                metrics.flush()
+                bar.update(task, info=_summary(rms))
+            if tcfg.latents_every and (s.step % tcfg.latents_every == 0 or done):
+                _save_latents(s, run_dir)
+            if s.step % tcfg.checkpoint_every == 0 or done:
+                last = save_session(s, run_dir)
+            bar.update(task, completed=s.step, loss=f"{loss.item():.3f}")
+    metrics.close()
+    return last if last is not None else checkpoint.resolve(run_dir)
+
+
+def save_session(s: Session, run_dir: Path) -> Path:
+    s.model.eval()
+    meta = {**s.meta, "step": s.step, "rng": s.rng.bit_generator.state,
+            "ambiguity": ambiguity_thresholds(s.model, s.evaluator, s.device)}
+    s.model.train()
+    return checkpoint.save(run_dir, meta, s.model, s.optimizer)
+
+
+def _save_latents(s: Session, run_dir: Path) -> None:
+    """latents/step-N.npz: L^F of every training tuple (all channels given) and the tuple keys."""
+    s.model.eval()
+    latent = tuple_latents(s.model, s.evaluator, s.device)
+    s.model.train()
+    ts = s.evaluator.sampler.sources[0][0].ts
+    folder = run_dir / "latents"
+    folder.mkdir(exist_ok=True)
+    keys = {k: np.array([d.get(k, -1) for d in ts.keys]) for k in ts.keys[0]}
+    tmp = folder / f".step-{s.step:08d}.tmp-{os.getpid()}.npz"
+    np.savez(tmp, latent=latent, step=np.array(s.step), **{f"key_{k}": v for k, v in keys.items()})
+    os.replace(tmp, folder / f"step-{s.step:08d}.npz")
+
+
+def _trim_logs(run_dir: Path, step: int) -> None:
+    """Drop metrics logged after the checkpoint a run resumes from, so that none is duplicated."""
+    path = run_dir / "metrics.jsonl"
+    if not path.exists():
+        return
+    kept = []
+    for line in path.read_text().splitlines():
+        try:
+            if json.loads(line)["step"] <= step:
+                kept.append(line)
+        except (json.JSONDecodeError, KeyError, TypeError):
+            continue  # a line cut by a kill
+    tmp = path.with_name(".metrics.jsonl.tmp")
+    tmp.write_text("".join(line + "\n" for line in kept))
+    os.replace(tmp, path)
+
+
+def _summary(rms: dict) -> str:
+    split = "test" if "test" in rms else next(iter(rms))
+    return f"{split} rms " + " ".join(f"{k}={v:.3g}" for k, v in rms[split].items())
+
+
+def _progress(enabled: bool, start: int, total: int):
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+    return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TextColumn("loss {task.fields[loss]}"),
+                    TimeElapsedColumn(), TimeRemainingColumn(), TextColumn("{task.fields[info]}"),
+                    console=Console(stderr=True), disable=not enabled)
+
+
+# -- entry point ---------------------------------------------------------------------------------------
+def prepare_run_dir(out: Path, resume: bool, overwrite: bool) -> checkpoint.Checkpoint | None:
+    """The checkpoint to resume from (None for a fresh run); refuses to clobber an existing run."""
+    has_ckpt = out.exists() and any(out.glob("ckpt-*/meta.json"))
+    if resume and has_ckpt:
+        return checkpoint.load(out, with_optim=True)
+    if out.exists() and any(out.iterdir()) and not resume:
+        if not overwrite:
+            raise ConfigError(f"{out} already holds a run; use --resume to continue it or --overwrite to replace it")
+        shutil.rmtree(out)
+    out.mkdir(parents=True, exist_ok=True)
+    return None
+
+
+def train(run: TrainRun, progress: bool = True, steps_override: int | None = None) -> Path:
+    """Train (or resume) a run; returns the final checkpoint folder."""
+    out = Path(run.out) if run.out is not None else default_run_dir(run.dataset)
+    meta = new_meta(run.dataset, run.model, run.train) if not run.resume else None
+    ckpt = prepare_run_dir(out, run.resume, run.overwrite)
+    if ckpt is not None:
+        meta = dict(ckpt.meta)
+        if steps_override is not None:
+            meta["train"] = {**meta["train"], "steps": steps_override}
+        if meta["train"]["steps"] <= ckpt.step:
+            print(f"affcli: {out} is already at step {ckpt.step} of {meta['train']['steps']}", file=sys.stderr)
+            return ckpt.path
+    elif meta is None:
+        meta = new_meta(run.dataset, run.model, run.train)
+    session = build_session(meta, ckpt)
+    return fit(session, out, progress)
