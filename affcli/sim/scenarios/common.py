@@ -62,6 +62,16 @@ def check_common(cfg: dict, mod: ModuleType) -> None:
     mod.check(cfg)
 
 
+def require(cfg: dict, scenario: str, table: str | None, keys) -> None:
+    """ConfigError naming the first of `keys` missing from the config (or from its [table])."""
+    where = cfg if table is None else cfg.get(table)
+    if not isinstance(where, dict):
+        raise ConfigError(f"{scenario} config lacks [{table}]")
+    for key in keys:
+        if key not in where:
+            raise ConfigError(f"{scenario} config lacks {key!r}" if table is None else f"{scenario} config lacks [{table}] {key}")
+
+
 def camera(cfg: dict) -> CameraConfig:
     return CameraConfig.from_dict({**cfg["camera"], "size": tuple(cfg["image_size"])})
 

@@ -32,7 +32,7 @@ from affcli.errors import ConfigError
 from affcli.sim.camera import render_depth
 from affcli.sim.objects import rest_height
 from affcli.sim.robots import get_agent
-from affcli.sim.scenarios.common import Rollout, camera, object_start, place_object
+from affcli.sim.scenarios.common import Rollout, camera, object_start, place_object, require
 from affcli.sim.scenarios.pushing import MotionRecorder, approach, checked_move, half_extent, hand_quat
 
 OUTCOMES = ["missed", "reached"]
@@ -50,9 +50,18 @@ _calibrations: dict[str, np.ndarray] = {}  # per-process cache of pure functions
 
 
 def check(cfg: dict) -> None:
-    for key in ("demos", "place", "noise", "targets", "motion", "hand", "experimenter"):
-        if key not in cfg:
-            raise ConfigError(f"move config lacks {key!r}")
+    require(cfg, "move", None, ("demos", "place", "noise", "targets", "motion", "hand", "experimenter"))
+    require(cfg, "move", "motion", ("approach", "descend", "approach_height", "standoff", "push_speed", "push_min",
+                                    "stroke", "strike_gap", "wait", "reach_tolerance", "calibration_strokes",
+                                    "calibration_headings"))
+    require(cfg, "move", "hand", ("closure", "height", "reach"))
+    require(cfg, "move", "experimenter", ("kp", "kd", "flick_length", "calibration_speeds"))
+    m, e = cfg["motion"], cfg["experimenter"]
+    if not (isinstance(m["calibration_headings"], int) and m["calibration_headings"] >= 1):
+        raise ConfigError(f"move [motion] calibration_headings must be a positive integer, got {m['calibration_headings']!r}")
+    for name, values in (("[motion] calibration_strokes", m["calibration_strokes"]), ("[experimenter] calibration_speeds", e["calibration_speeds"])):
+        if not (isinstance(values, list) and len(values) >= 2 and all(isinstance(v, (int, float)) and v > 0 for v in values)):
+            raise ConfigError(f"move {name} must list at least two positive numbers, got {values!r}")
     if cfg["agents"] != ["xarm7"]:
         raise ConfigError(f"move is an xArm 7 experiment; agents must be ['xarm7'], got {cfg['agents']}")
     if not isinstance(cfg["demos"], bool):

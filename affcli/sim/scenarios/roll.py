@@ -19,7 +19,7 @@ import numpy as np
 from affcli.errors import ConfigError
 from affcli.sim.camera import render_depth
 from affcli.sim.robots import get_agent
-from affcli.sim.scenarios.common import Rollout, camera, object_start, place_object
+from affcli.sim.scenarios.common import Rollout, camera, object_start, place_object, require
 from affcli.sim.scenarios.pushing import POSES, MotionRecorder, approach, checked_move, half_extent, hand_quat, heading_of
 
 OUTCOMES = ["not_rolled", "rolled"]
@@ -41,9 +41,9 @@ TUPLE_BY = ("object", "outcome", "direction")
 
 
 def check(cfg: dict) -> None:
-    for key in ("directions", "place", "noise", "motion", "actions"):
-        if key not in cfg:
-            raise ConfigError(f"roll config lacks {key!r}")
+    require(cfg, "roll", None, ("directions", "place", "noise", "motion", "actions"))
+    require(cfg, "roll", "motion", ("ready", "approach", "descend", "push", "wait", "approach_height",
+                                    "standoff", "push_depth", "rolled_threshold"))
     dirs = cfg["directions"]
     if not isinstance(dirs, list) or not dirs:
         raise ConfigError(f"roll 'directions' must be a non-empty list of {', '.join(DIRECTIONS)}")
@@ -53,9 +53,7 @@ def check(cfg: dict) -> None:
     for name, act in cfg["actions"].items():
         if name not in ACTIONS:
             raise ConfigError(f"roll action {name!r} is not one of {', '.join(ACTIONS)}")
-        for key in ("agent", "pose", "closure", "height", "reach", "yaw_offset_deg"):
-            if key not in act:
-                raise ConfigError(f"roll config lacks [actions.{name}] {key}")
+        require(cfg["actions"], "roll", name, ("agent", "pose", "closure", "height", "reach", "yaw_offset_deg"))
         if "ready" in act and len(act["ready"]) != len(get_agent(act["agent"]).arm_joints):
             raise ConfigError(f"[actions.{name}] ready must have one angle per arm joint of {act['agent']}")
         if act["pose"] not in POSES:
