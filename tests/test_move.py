@@ -60,6 +60,17 @@ def test_robot_reaches_targets(small_move):
     assert np.ptp(np.linalg.norm(offset, axis=1)) > 0.05 and np.ptp(np.arctan2(offset[:, 1], offset[:, 0])) > 0.3
     joints = s.read("joints/xarm7")
     assert np.abs(joints[0] - joints[1]).max() > 0.05
+    assert np.all(s.read("split") == 0)  # with 3 per object none is held out (see test_holdout_plan)
+
+
+def test_holdout_plan():
+    from affcli.collect import CollectConfig, scenario_config
+    from affcli.sim.scenarios import move
+
+    items = move.plan(scenario_config(CollectConfig(scenario="move", rollouts_per_object=10)))
+    assert [it["rep"] for it in items if it["split"] == 1] == [4, 9] * 4  # every 5th of each object
+    demos = move.plan(scenario_config(CollectConfig(scenario="move", overrides={"demos": True})))
+    assert all(it["split"] == 1 and it["action"] == "demo" for it in demos)
 
 
 def test_demos_have_no_robot(small_move):
@@ -70,6 +81,7 @@ def test_demos_have_no_robot(small_move):
     assert np.all(demos.read("joints/xarm7") == 0)
     assert np.all(demos.read("action") == m["actions"].index("demo"))
     assert demos.read("final_error")[:, 0].max() < 0.03  # the experimenter hits its targets too
+    assert np.all(demos.read("split") == 1)  # demos are never training data
     moved = np.linalg.norm(demos.read("effect")[:, -1, :2], axis=1)
     assert moved.min() > 0.09
     # same seed, other random stream: no demo repeats a training target

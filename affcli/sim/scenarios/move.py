@@ -16,6 +16,10 @@ Demo rows keep the xArm's joint array, zero-filled, and the action code `demo`; 
 `"demos": true`. Their targets come from a separate random stream, so a demo store collected with the
 same seed as a training store never repeats its targets.
 
+Held out: the per-row `split` extra (0 train, 1 test) marks every `holdout_every`-th robot rollout of
+each object (robot rollouts with known actions and unseen targets, for scoring generated actions)
+and every demo.
+
 Start state, for replaying a demo with the robot: the object's params (manifest `objects[i].params`)
 and `object_pose` (x, y, z, yaw) rebuild it exactly with `common.place_object(world, obj, pose)`.
 """
@@ -42,6 +46,7 @@ EXTRAS = {
     "target": (3,),  # target position of the object's centre (x, y, z), m
     "object_pose": (4,),  # where the object was placed: x, y, z, yaw (rebuild with common.place_object)
     "final_error": (1,),  # horizontal distance of the final object position from the target, m
+    "split": (1,),  # 0 train, 1 test: every `holdout_every`-th rollout of an object, and every demo
 }
 TUPLE_BY = ("rollout",)  # targets are continuous: every rollout is its own affordance tuple
 OBJECT_ACTIONS = ("push", "strike")
@@ -54,6 +59,7 @@ def check(cfg: dict) -> None:
     require(cfg, "move", "motion", ("approach", "descend", "approach_height", "standoff", "push_speed", "push_min",
                                     "stroke", "strike_gap", "wait", "reach_tolerance", "calibration_strokes",
                                     "calibration_headings"))
+    require(cfg, "move", "targets", ("distance", "heading_deg", "holdout_every"))
     require(cfg, "move", "hand", ("closure", "height", "reach"))
     require(cfg, "move", "experimenter", ("kp", "kd", "flick_length", "calibration_speeds"))
     m, e = cfg["motion"], cfg["experimenter"]
@@ -76,11 +82,15 @@ def check(cfg: dict) -> None:
             raise ConfigError(f"move [targets] {key} must be [low, high], got {v!r}")
     if t["distance"][0] <= 0:
         raise ConfigError("move [targets] distance must be positive")
+    if not (isinstance(t["holdout_every"], int) and t["holdout_every"] >= 0):
+        raise ConfigError(f"move [targets] holdout_every must be an integer >= 0 (0: none), got {t['holdout_every']!r}")
 
 
 def plan(cfg: dict) -> list[dict]:
+    every = cfg["targets"]["holdout_every"]
     return [
-        {"agent": "xarm7", "action": "demo" if cfg["demos"] else o["action"], "object": i, "rep": r}
+        {"agent": "xarm7", "action": "demo" if cfg["demos"] else o["action"], "object": i, "rep": r,
+         "split": 1 if cfg["demos"] or (every and r % every == every - 1) else 0}
         for i, o in enumerate(cfg["objects"])
         for r in range(cfg["rollouts_per_object"])
     ]
@@ -140,6 +150,7 @@ def run(world, cfg: dict, item: dict, rng: np.random.Generator, agents) -> Rollo
             "target": target.astype(np.float32),
             "object_pose": np.array([*pos, yaw], dtype=np.float32),
             "final_error": np.array([err], dtype=np.float32),
+            "split": np.array([item["split"]], dtype=np.float32),
         },
     )
 
