@@ -2,7 +2,10 @@
 
 A scenario module defines `OUTCOMES` (outcome names), `ACTIONS` (action names), `EFFECT` (name, units,
 dim), `check(cfg)` for its own config keys, `plan(cfg) -> list[dict]` (the rollouts to collect, in a
-fixed order) and `run(world, cfg, item, rng) -> Rollout` (one rollout, real physics).
+fixed order) and `run(world, cfg, item, rng, agents) -> Rollout` (one rollout, real physics; `agents`
+loads an AgentSpec into the world). Optional: `EXTRAS` {name: per-row shape} of scenario arrays,
+`TUPLE_BY` (the keys that form one affordance tuple, default object and outcome) and
+`manifest_entries(cfg) -> dict` (extra manifest tables, e.g. roll's direction names).
 """
 
 from __future__ import annotations
