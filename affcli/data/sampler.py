@@ -4,8 +4,12 @@ A batch holds, per sample (one tuple): the normalised object image, for every tr
 set of observation points (t, y) and target points, which channels the tuple has (`present`, the
 loss mask) and the blending weights (`weights`, zero for channels not given to the encoders).
 
-Within a tuple, one "anchor" rollout is drawn; the object image and the effect come from it, its
-agent uses it, and every other agent of the tuple contributes a random one of its own rollouts.
+Within a tuple, one "anchor" rollout is drawn and gives the object image and the effect; every agent
+of the tuple contributes a random one of its own rollouts, drawn independently of the anchor. The
+actions of a tuple are equivalent by definition (same object, task and outcome), so none of them may
+be told apart by the pose noise of the anchor's image or effect: were the anchor's own action used,
+the model would learn to read "which of the equivalent UR10 pushes" from tiny differences in the
+effect and hide the ambiguity that a query without UR10 input must report.
 """
 
 from __future__ import annotations
@@ -153,7 +157,6 @@ class _Prepared:
         self.agent_names = [a for a, _ in channels.agents]
         self.dofs, self.T = dict(channels.agents), channels.T
         self.flat, self.flat_counts = ts.all_members
-        self.row_agent = ro.agent
 
     def gather(self, tup: np.ndarray, rng: np.random.Generator) -> tuple[dict[str, np.ndarray], np.ndarray]:
         """Rows of every channel for tuples `tup` (B,): (channel -> (B, ...) arrays, present (B, C))."""
@@ -169,7 +172,6 @@ class _Prepared:
                 continue
             count = self.ts.counts[tup, code]
             pick = self.ts.members[tup, code, (u * np.maximum(count, 1)).astype(np.int64)]
-            pick = np.where(self.row_agent[anchor] == code, anchor, pick)
             has = count > 0
             present.append(has)
             rows[a] = self.traj[a][np.where(has, pick, anchor)]
