@@ -32,16 +32,33 @@ def mlp(d_in: int, hidden: int, d_out: int, layers: int) -> nn.Sequential:
     return nn.Sequential(*mods)
 
 
+class TimeFeatures(nn.Module):
+    """t -> (t, sin(2^k pi t), cos(2^k pi t) for k < K). An MLP over the raw scalar t learns sharp
+    changes very slowly (a contact force that jumps by 16 N came out smeared over a fifth of the
+    rollout); the Fourier features let it place a step where the data has one."""
+
+    def __init__(self, frequencies: int):
+        super().__init__()
+        self.register_buffer("scales", math.pi * 2.0 ** torch.arange(frequencies, dtype=torch.float32), persistent=False)
+        self.dim = 1 + 2 * frequencies
+
+    def forward(self, t: torch.Tensor) -> torch.Tensor:
+        # t (..., 1) -> (..., 1 + 2K)
+        x = t * self.scales
+        return torch.cat([t, torch.sin(x), torch.cos(x)], dim=-1)
+
+
 class TrajEncoder(nn.Module):
     """(t, y) observation points -> one latent: MLP per point, masked mean over the points."""
 
     def __init__(self, dim: int, cfg: ModelConfig):
         super().__init__()
-        self.net = mlp(1 + dim, cfg.hidden, cfg.latent, cfg.layers)
+        self.time = TimeFeatures(cfg.time_frequencies)
+        self.net = mlp(self.time.dim + dim, cfg.hidden, cfg.latent, cfg.layers)
 
     def forward(self, t: torch.Tensor, y: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         # t (B, n, 1), y (B, n, d), mask (B, n) -> (B, Z)
-        h = self.net(torch.cat([t, y], dim=-1))  # (B, n, Z)
+        h = self.net(torch.cat([self.time(t), y], dim=-1))  # (B, n, Z)
         m = mask.unsqueeze(-1)
         return (h * m).sum(dim=1) / m.sum(dim=1).clamp(min=1.0)
 
@@ -51,13 +68,14 @@ class TrajDecoder(nn.Module):
 
     def __init__(self, dim: int, cfg: ModelConfig):
         super().__init__()
-        self.net = mlp(cfg.latent + 1, cfg.hidden, 2 * dim, cfg.layers)
+        self.time = TimeFeatures(cfg.time_frequencies)
+        self.net = mlp(cfg.latent + self.time.dim, cfg.hidden, 2 * dim, cfg.layers)
         self.floor = cfg.std_floor
 
     def forward(self, latent: torch.Tensor, t: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         # latent (B, Z), t (B, K, 1) -> mean, std (B, K, d)
         z = latent.unsqueeze(1).expand(-1, t.shape[1], -1)
-        mean, raw = self.net(torch.cat([z, t], dim=-1)).chunk(2, dim=-1)
+        mean, raw = self.net(torch.cat([z, self.time(t)], dim=-1)).chunk(2, dim=-1)
         return mean, F.softplus(raw) + self.floor
 
 
@@ -101,9 +119,16 @@ class ImageDecoder(nn.Module):
         return mean, F.softplus(raw) + self.floor
 
 
-def gaussian_nll(y: torch.Tensor, mean: torch.Tensor, std: torch.Tensor) -> torch.Tensor:
-    """Per-sample NLL averaged over every axis but the first: (B, ...) -> (B,)."""
+def gaussian_nll(y: torch.Tensor, mean: torch.Tensor, std: torch.Tensor, beta: float = 0.0) -> torch.Tensor:
+    """Per-sample NLL averaged over every axis but the first: (B, ...) -> (B,).
+
+    beta > 0 weights each point's NLL by std^(2 beta) (not differentiated; "beta-NLL", Seitzer et
+    al. 2022): plain NLL scales the gradient on a mean by 1/std^2, so points the model is still
+    unsure of (a force peak, an object's edge) barely pull their mean and are explained by a wide
+    std instead. beta = 0 is the plain Gaussian NLL; the minimiser (mean, std) is the same."""
     nll = 0.5 * LOG_2PI + torch.log(std) + 0.5 * ((y - mean) / std) ** 2
+    if beta:
+        nll = nll * std.detach() ** (2 * beta)
     return nll.flatten(1).mean(dim=1)
 
 
@@ -148,7 +173,7 @@ class BlendedCNMP(nn.Module):
         B = latent.shape[0]
         for c, name in enumerate(self.names):
             y = batch.image if name == "object" else batch.tgt_y[name]
-            nll = gaussian_nll(y, *pred[name])  # (B,)
+            nll = gaussian_nll(y, *pred[name], self.cfg.beta_nll)  # (B,)
             mask = batch.present[:, c]
             total = total + (nll * mask).sum() / B
             per[name] = ((nll * mask).sum() / mask.sum().clamp(min=1.0)).detach()

@@ -56,6 +56,8 @@ class ModelConfig:
     layers: int = 3  # linear layers per trajectory encoder and decoder
     conv_channels: tuple[int, int, int] = (16, 32, 64)  # image encoder/decoder feature maps (3 stride-2 stages)
     std_floor: float = 0.01  # added to softplus(raw std), in normalised units: keeps the NLL finite
+    time_frequencies: int = 6  # Fourier features of t for the trajectory MLPs (0 = the raw t only)
+    beta_nll: float = 0.5  # weight each point's NLL by std^(2 beta) (0 = plain NLL; see cnmp.gaussian_nll)
 
     def validate(self, channels: Channels | None = None) -> ModelConfig:
         for name in ("latent", "hidden", "layers"):
@@ -63,6 +65,10 @@ class ModelConfig:
                 raise ConfigError(f"model.{name} must be ≥ 1, got {getattr(self, name)}")
         if len(self.conv_channels) != 3 or min(self.conv_channels) < 1:
             raise ConfigError(f"model.conv_channels must be three positive ints, got {self.conv_channels}")
+        if not 0 <= self.time_frequencies <= 12:
+            raise ConfigError(f"model.time_frequencies must be in 0..12, got {self.time_frequencies}")
+        if not 0 <= self.beta_nll <= 1:
+            raise ConfigError(f"model.beta_nll must be in [0, 1], got {self.beta_nll}")
         if not 0 < self.std_floor < 1:
             raise ConfigError(f"model.std_floor must be in (0, 1), got {self.std_floor}")
         if channels is not None and any(s % 8 for s in channels.image_size):
