@@ -34,7 +34,9 @@ class TransferRun:
 
 
 def default_out(parent: checkpoint.Checkpoint, demo: Path) -> Path:
-    return Path("checkpoints") / f"{parent.run_dir.name}-{Path(demo).name.removesuffix('.zarr')}"
+    parent_name, demo_name = parent.run_dir.name, Path(demo).name.removesuffix(".zarr")
+    # roll + roll-cone-kuka-left -> roll-cone-kuka-left, not roll-roll-cone-kuka-left
+    return Path("checkpoints") / (demo_name if demo_name.startswith(f"{parent_name}-") else f"{parent_name}-{demo_name}")
 
 
 def transfer_meta(parent: checkpoint.Checkpoint, run: TransferRun) -> dict:

@@ -112,3 +112,12 @@ def test_deterministic_by_seed(tmp_path):
     for name in sa.specs:
         np.testing.assert_array_equal(sa.read(name), sb.read(name), err_msg=name)
     assert not np.array_equal(sa.read("object_pose"), sc.read("object_pose"))
+
+
+def test_dataset_info_breaks_outcomes_down_by_direction(small_roll):
+    import json
+
+    info = json.loads(run_cli("dataset", "info", str(small_roll), "--json", check_rc=0).stdout)
+    assert info["tasks"] == ["direction"]
+    sphere = {r["direction"] for r in info["outcomes"] if r["object"] == "sphere" and r["outcome"] == "rolled"}
+    assert sphere == {"left", "right", "straight"}

@@ -20,12 +20,18 @@ def dataset_info(store: DatasetStore) -> dict[str, Any]:
         {"name": obj["name"], "params": obj.get("params", {}), "split": obj.get("split")}
         for obj in m["objects"]
     ]
-    # One tuple of codes per committed rollout; count each distinct (agent, object, action, outcome).
+    # Task keys beyond object/outcome that group tuples and have names in the manifest (roll's
+    # direction: manifest["directions"]), so the table shows e.g. which directions roll.
+    tasks = [k for k in m.get("tuple_by", []) if k not in ("agent", "object", "action", "outcome")
+             and isinstance(m.get(f"{k}s"), list) and k in store.specs]
+    task_codes = [np.round(store.read(k).reshape(store.committed, -1)[:, 0]).astype(int).tolist() for k in tasks]
+    # One tuple of codes per committed rollout; count each distinct (agent, object, action, tasks, outcome).
     codes = zip(
         store.read("agent").tolist(),
         store.read("object").tolist(),
         store.read("action").tolist(),
         store.read("outcome").tolist(),
+        *task_codes,
     )
     counts = Counter(codes)
     outcomes = [
@@ -33,12 +39,13 @@ def dataset_info(store: DatasetStore) -> dict[str, Any]:
             "agent": agents[a],
             "object": objects[o]["name"],
             "action": m["actions"][act],
+            **{k: m[f"{k}s"][c] for k, c in zip(tasks, task)},
             "outcome": m["outcomes"][out],
             "count": n,
         }
-        for (a, o, act, out), n in counts.items()
+        for (a, o, act, out, *task), n in counts.items()
     ]
-    outcomes.sort(key=lambda row: (row["agent"], row["object"], row["action"], row["outcome"]))
+    outcomes.sort(key=lambda row: (row["agent"], row["object"], row["action"], *(row[k] for k in tasks), row["outcome"]))
     return {
         "path": str(store.path),
         "scenario": m["scenario"],
@@ -51,6 +58,7 @@ def dataset_info(store: DatasetStore) -> dict[str, Any]:
         "agents": agents,
         "actions": m["actions"],
         "objects": objects,
+        "tasks": tasks,
         "outcomes": outcomes,
     }
 
@@ -128,15 +136,16 @@ def _as_trajectory(values: np.ndarray) -> np.ndarray:
 
 
 def outcome_table(summary: dict[str, Any]):
-    """A rich Table: one row per (agent, object, action), one column per outcome that occurs."""
+    """A rich Table: one row per (agent, object, action[, task keys]), one column per outcome that occurs."""
     from rich.table import Table
 
     outcome_names = sorted({row["outcome"] for row in summary["outcomes"]})
-    grid: dict[tuple[str, str, str], dict[str, int]] = {}
+    columns = ("agent", "object", "action", *summary.get("tasks", []))
+    grid: dict[tuple[str, ...], dict[str, int]] = {}
     for row in summary["outcomes"]:
-        grid.setdefault((row["agent"], row["object"], row["action"]), {})[row["outcome"]] = row["count"]
+        grid.setdefault(tuple(row[c] for c in columns), {})[row["outcome"]] = row["count"]
     table = Table(title="outcomes (rollout counts)")
-    for column in ("agent", "object", "action"):
+    for column in columns:
         table.add_column(column)
     for name in outcome_names:
         table.add_column(name, justify="right")
