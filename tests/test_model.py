@@ -186,3 +186,18 @@ def test_transfer_continues_with_replay(grasp_run, tmp_path):
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     proc = run_cli("transfer", str(grasp_run), "--demo", str(demo), "--replay-ratio", "1.5", "--out", str(tmp_path / "t3"), "-q")
     assert proc.returncode == 2 and "replay-ratio" in proc.stderr
+
+
+def test_query_benchmark_runs_in_its_smallest_setting(grasp_run, small_grasp):
+    """Smoke test so that benchmarks/bench_query.py does not rot (no timing is asserted)."""
+    import subprocess
+    import sys
+
+    from conftest import REPO
+
+    proc = subprocess.run([sys.executable, str(REPO / "benchmarks" / "bench_query.py"), "--checkpoint", str(grasp_run),
+                           "--dataset", str(small_grasp), "--repeats", "3", "--batch", "10", "--cold-repeats", "1"],
+                          capture_output=True, text=True, timeout=300, cwd=REPO)
+    assert proc.returncode == 0, proc.stderr
+    res = json.loads(proc.stdout)
+    assert {"trajectory_query", "image_query", "batch", "cold_help", "cold_query"} <= set(res)
