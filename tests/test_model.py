@@ -201,3 +201,16 @@ def test_query_benchmark_runs_in_its_smallest_setting(grasp_run, small_grasp):
     assert proc.returncode == 0, proc.stderr
     res = json.loads(proc.stdout)
     assert {"trajectory_query", "image_query", "batch", "cold_help", "cold_query"} <= set(res)
+
+
+def test_train_benchmark_runs_in_its_smallest_setting(small_insert):
+    import subprocess
+    import sys
+
+    from conftest import REPO
+
+    proc = subprocess.run([sys.executable, str(REPO / "benchmarks" / "bench_train.py"), "--dataset", str(small_insert),
+                           "--seconds", "1"], capture_output=True, text=True, timeout=300, cwd=REPO)
+    assert proc.returncode == 0, proc.stderr
+    res = json.loads(proc.stdout)
+    assert res["batched"]["steps"] > 0 and res["batch1_reference"]["steps"] > 0 and res["tuples_per_s_ratio"] > 0

@@ -1,0 +1,103 @@
+"""Training speed: steps/s and tuples/s of the batched default loop against a batch-size-1 loop of
+the same model (the way the original CNMP/DMBN code trains), timed in the same run, and the time
+each needs to reach the same held-out error. Optionally the top ops of a torch profile. Prints JSON.
+
+    python benchmarks/bench_train.py --dataset datasets/insert.zarr --budget 120 --profile
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+
+def session(dataset: Path, batch_size: int, seed: int = 0):
+    from affcli.model.config import ModelConfig, TrainConfig
+    from affcli.train import build_session, new_meta
+
+    tcfg = TrainConfig(batch_size=batch_size, seed=seed)
+    return build_session(new_meta(dataset, ModelConfig(), tcfg)), tcfg
+
+
+def step(s, tcfg) -> None:
+    batch = s.sampler.draw(s.rng, tcfg.batch_size, tcfg.max_obs, tcfg.n_targets, tcfg.keep_prob).to(s.device)
+    loss, _ = s.model.loss(batch)
+    s.optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    s.optimizer.step()
+
+
+def held_out(s, channel: str) -> float:
+    s.model.eval()
+    errs = s.evaluator.errors(s.model, s.device)
+    s.model.train()
+    return errs["test" if "test" in errs else "train"][channel]
+
+
+def throughput(s, tcfg, seconds: float) -> dict:
+    step(s, tcfg)  # warm-up
+    n, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        step(s, tcfg)
+        n += 1
+    dt = time.perf_counter() - t0
+    return {"steps_per_s": n / dt, "tuples_per_s": n * tcfg.batch_size / dt, "steps": n}
+
+
+def curve(s, tcfg, budget: float, channel: str, every_s: float) -> list[tuple[float, float]]:
+    """(training seconds, held-out RMS) every `every_s` of training time (evaluation not counted)."""
+    out, trained, next_eval = [], 0.0, every_s
+    while trained < budget:
+        t = time.perf_counter()
+        step(s, tcfg)
+        trained += time.perf_counter() - t
+        if trained >= next_eval:
+            out.append((trained, held_out(s, channel)))
+            next_eval += every_s
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--dataset", type=Path, required=True)
+    ap.add_argument("--seconds", type=float, default=20.0, help="per throughput measurement")
+    ap.add_argument("--budget", type=float, default=0.0, help="training seconds per loop for time-to-error (0 = skip)")
+    ap.add_argument("--channel", default="effect", help="held-out channel for time-to-error")
+    ap.add_argument("--profile", action="store_true")
+    a = ap.parse_args()
+
+    res: dict = {"dataset": str(a.dataset), "torch_threads": torch.get_num_threads()}
+    batched, tb = session(a.dataset, 64)
+    single, t1 = session(a.dataset, 1)
+    res["batched"] = throughput(batched, tb, a.seconds)
+    res["batch1_reference"] = throughput(single, t1, a.seconds)
+    res["tuples_per_s_ratio"] = res["batched"]["tuples_per_s"] / res["batch1_reference"]["tuples_per_s"]
+    if a.budget > 0:
+        every = a.budget / 10
+        cb = curve(session(a.dataset, 64)[0], tb, a.budget, a.channel, every)
+        c1 = curve(session(a.dataset, 1)[0], t1, a.budget, a.channel, every)
+        best1 = min(e for _, e in c1)
+        reach = next((t for t, e in cb if e <= best1), None)
+        res["time_to_error"] = {"channel": a.channel, "budget_s": a.budget, "batch1_best": best1,
+                                "batch1_time_s": next(t for t, e in c1 if e == best1),
+                                "batched_time_to_same_s": reach, "batched_best": min(e for _, e in cb),
+                                "batched_curve": cb, "batch1_curve": c1}
+    if a.profile:
+        from torch.profiler import ProfilerActivity, profile
+
+        with profile(activities=[ProfilerActivity.CPU]) as prof:
+            for _ in range(10):
+                step(batched, tb)
+        total = sum(e.self_cpu_time_total for e in prof.key_averages())
+        top = sorted(prof.key_averages(), key=lambda e: -e.self_cpu_time_total)[:8]
+        res["profile_top_self_cpu"] = [{"op": e.key, "share": e.self_cpu_time_total / total} for e in top]
+    print(json.dumps(res, indent=1))
+
+
+if __name__ == "__main__":
+    main()
