@@ -214,3 +214,17 @@ def test_train_benchmark_runs_in_its_smallest_setting(small_insert):
     assert proc.returncode == 0, proc.stderr
     res = json.loads(proc.stdout)
     assert res["batched"]["steps"] > 0 and res["batch1_reference"]["steps"] > 0 and res["tuples_per_s_ratio"] > 0
+
+
+def test_collect_benchmark_runs_in_its_smallest_setting():
+    import subprocess
+    import sys
+
+    from conftest import REPO
+
+    proc = subprocess.run([sys.executable, str(REPO / "benchmarks" / "bench_collect.py"), "--scenario", "insert", "-k", "1"],
+                          capture_output=True, text=True, timeout=300, cwd=REPO)
+    assert proc.returncode == 0, proc.stderr
+    res = json.loads(proc.stdout)
+    assert res["raw_physics_reference"]["steps_per_rollout"] > 0 and res["raw_physics_reference"]["renders_per_rollout"] == 1
+    assert res["collect_1_worker"]["rollouts"] == res["collect_2_workers"]["rollouts"] == 10
