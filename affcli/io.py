@@ -29,13 +29,13 @@ def as_observation(name: str, value, dim: int) -> Observation:
         t, y = (np.asarray(v, np.float64) for v in value)
     else:
         y = np.asarray(value, np.float64)
-        if y.ndim == 1 and dim == 1:
-            y = y[:, None]
+        t = None
+    if y.ndim == 1 and dim == 1:
+        y = y[:, None]
+    if t is None:  # a full trajectory on uniform normalised time
         if y.ndim != 2 or y.shape[0] < 1:
             raise InputError(f"{name}: expected a trajectory of shape (T, {dim}), got {y.shape}")
         t = np.linspace(0.0, 1.0, len(y)) if len(y) > 1 else np.ones(1)
-    if y.ndim == 1 and dim == 1:
-        y = y[:, None]
     if t.ndim != 1 or y.ndim != 2 or len(t) != len(y) or len(t) == 0:
         raise InputError(f"{name}: expected t of shape (n,) and y of shape (n, {dim}), got {t.shape} and {y.shape}")
     if y.shape[1] != dim:

@@ -25,7 +25,7 @@ from affcli import checkpoint
 from affcli.data.normalize import Normalizer
 from affcli.data.sampler import blend_weights
 from affcli.errors import InputError
-from affcli.io import Observation, as_observation, check_finite, write_image_png, write_npy
+from affcli.io import as_observation, check_finite, write_image_png, write_npy
 from affcli.model.cnmp import BlendedCNMP
 from affcli.model.config import Channels, ModelConfig, from_dict
 

@@ -147,10 +147,17 @@ class Evaluator:
         self.names = list(sets)
         self.sampler = Sampler([(ts, 1.0) for ts in sets.values()], channels, norm)
         self.channels, self.norm, self.seed = channels, norm, seed
+        self._batches: dict[tuple, Batch] = {}
 
     def batch(self, name: str, given: list[str] | None = None) -> Batch:
-        rng = np.random.default_rng([self.seed, 7, self.names.index(name)])
-        return self.sampler.fixed(self.names.index(name), given or self.channels.names, rng, EVAL_OBS)
+        """The fixed evaluation batch of one set and input configuration (built once: its
+        observation draw is seeded, so every call would give the same batch)."""
+        given = tuple(given or self.channels.names)
+        key = (name, given)
+        if key not in self._batches:
+            rng = np.random.default_rng([self.seed, 7, self.names.index(name)])
+            self._batches[key] = self.sampler.fixed(self.names.index(name), list(given), rng, EVAL_OBS)
+        return self._batches[key]
 
     @torch.no_grad()
     def errors(self, model: BlendedCNMP, device) -> dict[str, dict[str, float]]:
@@ -311,16 +318,15 @@ def prepare_run_dir(out: Path, resume: bool, overwrite: bool) -> checkpoint.Chec
 def train(run: TrainRun, progress: bool = True, steps_override: int | None = None) -> Path:
     """Train (or resume) a run; returns the final checkpoint folder."""
     out = Path(run.out) if run.out is not None else default_run_dir(run.dataset)
-    meta = new_meta(run.dataset, run.model, run.train) if not run.resume else None
+    # a fresh run checks its dataset before prepare_run_dir may clear an old run (--overwrite)
+    meta = None if run.resume else new_meta(run.dataset, run.model, run.train)
     ckpt = prepare_run_dir(out, run.resume, run.overwrite)
-    if ckpt is not None:
-        meta = dict(ckpt.meta)
-        if steps_override is not None:
-            meta["train"] = {**meta["train"], "steps": steps_override}
-        if meta["train"]["steps"] <= ckpt.step:
-            print(f"affcli: {out} is already at step {ckpt.step} of {meta['train']['steps']}", file=sys.stderr)
-            return ckpt.path
-    elif meta is None:
-        meta = new_meta(run.dataset, run.model, run.train)
-    session = build_session(meta, ckpt)
-    return fit(session, out, progress)
+    if ckpt is None:
+        return fit(build_session(meta or new_meta(run.dataset, run.model, run.train)), out, progress)
+    meta = dict(ckpt.meta)
+    if steps_override is not None:
+        meta["train"] = {**meta["train"], "steps": steps_override}
+    if meta["train"]["steps"] <= ckpt.step:
+        print(f"affcli: {out} is already at step {ckpt.step} of {meta['train']['steps']}", file=sys.stderr)
+        return ckpt.path
+    return fit(build_session(meta, ckpt), out, progress)

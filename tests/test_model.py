@@ -188,43 +188,32 @@ def test_transfer_continues_with_replay(grasp_run, tmp_path):
     assert proc.returncode == 2 and "replay-ratio" in proc.stderr
 
 
-def test_query_benchmark_runs_in_its_smallest_setting(grasp_run, small_grasp):
-    """Smoke test so that benchmarks/bench_query.py does not rot (no timing is asserted)."""
+def _bench(script: str, *args: str) -> dict:
+    """Run a benchmarks/ script in a fresh interpreter; its JSON result (no timing is asserted)."""
     import subprocess
     import sys
 
     from conftest import REPO
 
-    proc = subprocess.run([sys.executable, str(REPO / "benchmarks" / "bench_query.py"), "--checkpoint", str(grasp_run),
-                           "--dataset", str(small_grasp), "--repeats", "3", "--batch", "10", "--cold-repeats", "1"],
+    proc = subprocess.run([sys.executable, str(REPO / "benchmarks" / script), *args],
                           capture_output=True, text=True, timeout=300, cwd=REPO)
     assert proc.returncode == 0, proc.stderr
-    res = json.loads(proc.stdout)
+    return json.loads(proc.stdout)
+
+
+def test_query_benchmark_runs_in_its_smallest_setting(grasp_run, small_grasp):
+    """Smoke tests in the smallest settings, so that the benchmark scripts do not rot."""
+    res = _bench("bench_query.py", "--checkpoint", str(grasp_run), "--dataset", str(small_grasp),
+                 "--repeats", "3", "--batch", "10", "--cold-repeats", "1")
     assert {"trajectory_query", "image_query", "batch", "cold_help", "cold_query"} <= set(res)
 
 
 def test_train_benchmark_runs_in_its_smallest_setting(small_insert):
-    import subprocess
-    import sys
-
-    from conftest import REPO
-
-    proc = subprocess.run([sys.executable, str(REPO / "benchmarks" / "bench_train.py"), "--dataset", str(small_insert),
-                           "--seconds", "1"], capture_output=True, text=True, timeout=300, cwd=REPO)
-    assert proc.returncode == 0, proc.stderr
-    res = json.loads(proc.stdout)
+    res = _bench("bench_train.py", "--dataset", str(small_insert), "--seconds", "1")
     assert res["batched"]["steps"] > 0 and res["batch1_reference"]["steps"] > 0 and res["tuples_per_s_ratio"] > 0
 
 
 def test_collect_benchmark_runs_in_its_smallest_setting():
-    import subprocess
-    import sys
-
-    from conftest import REPO
-
-    proc = subprocess.run([sys.executable, str(REPO / "benchmarks" / "bench_collect.py"), "--scenario", "insert", "-k", "1"],
-                          capture_output=True, text=True, timeout=300, cwd=REPO)
-    assert proc.returncode == 0, proc.stderr
-    res = json.loads(proc.stdout)
+    res = _bench("bench_collect.py", "--scenario", "insert", "-k", "1")
     assert res["raw_physics_reference"]["steps_per_rollout"] > 0 and res["raw_physics_reference"]["renders_per_rollout"] == 1
     assert res["collect_1_worker"]["rollouts"] == res["collect_2_workers"]["rollouts"] == 10

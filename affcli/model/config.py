@@ -7,7 +7,7 @@ user's choices (a TOML file with [model] and [train] tables, or command-line fla
 from __future__ import annotations
 
 import tomllib
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
 from affcli.errors import ConfigError

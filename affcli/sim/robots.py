@@ -14,7 +14,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-import numpy as np
 
 from affcli.errors import ConfigError
 from affcli.sim.urdf import Composition, ExtraLink, Mount
