@@ -12,7 +12,7 @@ for s in insert grasp; do
   affcli dataset info "datasets/$s-small.zarr"
   affcli train "datasets/$s-small.zarr" --out "checkpoints/$s-small" --steps "$STEPS" --seed 0 --overwrite
 done
-# grasp rollout 8 is cuboid_36 (a held-out object) lifted by the UR10
+# with the default K=4, grasp rollout 8 is cuboid_36 (a held-out object) lifted by the UR10
 affcli dataset export datasets/grasp-small.zarr --rollout 8 --out reports/main-job/input
 affcli query --object reports/main-job/input/object.png --effect reports/main-job/input/effect.npy \
   --want ur10 --want baxter --out reports/main-job/query
