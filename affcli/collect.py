@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from affcli.errors import ConfigError
+from affcli.errors import ConfigError, InputError
 from affcli.sim import scenarios
 from affcli.sim.scenarios.common import agent_table, check_common, item_seed, resample
 
@@ -49,12 +49,13 @@ def scenario_config(cc: CollectConfig) -> dict:
         cfg["agents"] = [a for a in cfg["agents"] if a in cc.agents]
     if cc.objects:
         # an object is selected by its name or by its `family` (roll: "cylinder" = every cylinder)
-        names = [o.get("name") for o in cfg.get("objects", [])]
-        families = [o.get("family") for o in cfg.get("objects", []) if o.get("family")]
-        unknown = [o for o in cc.objects if o not in names and o not in families]
-        if unknown:
-            raise ConfigError(f"objects {unknown} are not in scenario {cc.scenario} (it has {names})")
-        cfg["objects"] = [o for o in cfg["objects"] if o["name"] in cc.objects or o.get("family") in cc.objects]
+        from affcli.data.tuples import select_objects
+
+        try:
+            chosen = select_objects(cfg.get("objects", []), cc.objects)
+        except InputError as err:
+            raise ConfigError(f"scenario {cc.scenario}: {err}") from None
+        cfg["objects"] = [cfg["objects"][i] for i in chosen]
     for key in cc.overrides:
         if key not in cfg:  # e.g. --directions on a scenario without push directions
             raise ConfigError(f"scenario {cc.scenario} has no {key!r} setting; that option does not apply to it")

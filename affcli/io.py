@@ -125,3 +125,18 @@ def write_npy(path: Path, array: np.ndarray) -> None:
     tmp = path.with_name(f".{path.stem}.tmp-{os.getpid()}.npy")
     np.save(tmp, np.asarray(array, np.float32))
     os.replace(tmp, path)
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    """Write a text file whole or not at all (a temporary file, then a rename)."""
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def atomic_savefig(fig, path: Path, **kwargs) -> None:
+    """Save a matplotlib figure whole or not at all."""
+    tmp = path.with_name(f".{path.stem}.tmp-{os.getpid()}{path.suffix}")
+    fig.savefig(tmp, **kwargs)
+    os.replace(tmp, path)
+

@@ -14,7 +14,6 @@ learnt metric depth at one resolution and resampling edges would invent depths).
 from __future__ import annotations
 
 import json
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -25,7 +24,7 @@ from affcli import checkpoint
 from affcli.data.normalize import Normalizer
 from affcli.data.sampler import blend_weights
 from affcli.errors import InputError
-from affcli.io import as_observation, check_finite, write_image_png, write_npy
+from affcli.io import as_observation, atomic_write_text, check_finite, write_image_png, write_npy
 from affcli.model.cnmp import BlendedCNMP
 from affcli.model.config import Channels, ModelConfig, from_dict
 
@@ -74,9 +73,7 @@ class Prediction:
             if c == "object":
                 write_image_png(out / "object.png", r.mean)
                 written.append(out / "object.png")
-        tmp = out / f".query.json.tmp-{os.getpid()}"
-        tmp.write_text(json.dumps(self.summary(), indent=1))
-        os.replace(tmp, out / "query.json")
+        atomic_write_text(out / "query.json", json.dumps(self.summary(), indent=1))
         return written + [out / "query.json"]
 
 
@@ -84,7 +81,8 @@ class Predictor:
     def __init__(self, ckpt: checkpoint.Checkpoint):
         meta = ckpt.meta
         if meta.get("model_kind") != "blended-cnmp":
-            raise InputError(f"checkpoint {ckpt.path}: model kind {meta.get('model_kind')!r} is not supported by query")
+            raise InputError(f"checkpoint {ckpt.path}: model kind {meta.get('model_kind')!r} is a baseline; query serves "
+                             "the blended CNMP (evaluate baselines with `affcli eval`)")
         try:
             self.channels = Channels.from_json(meta["channels"])
             self.norm = Normalizer.from_json(meta["norm"])

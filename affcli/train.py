@@ -22,12 +22,12 @@ import torch
 from affcli import checkpoint
 from affcli.data.normalize import Normalizer
 from affcli.data.sampler import Batch, Sampler
-from affcli.data.tuples import Rollouts, TupleSet, build_tuples, load_rollouts
+from affcli.data.tuples import Rollouts, TupleSet, build_tuples, load_rollouts, select_objects
 from affcli.errors import ConfigError, InputError
-from affcli.model.cnmp import BlendedCNMP
+from affcli.model.baseline import BaselineConfig
 from affcli.model.config import Channels, ModelConfig, TrainConfig, from_dict, to_json
+from affcli.model.kinds import TRAINABLE, build_model, check_kind
 
-MODEL_KIND = "blended-cnmp"
 EVAL_OBS = 5  # observations per given trajectory channel in held-out evaluation
 AMBIGUITY_QUANTILE = 0.9  # of the per-tuple predicted std with every channel given (training tuples)
 AMBIGUITY_FACTOR = 2.0  # a predicted std above factor x that quantile is flagged ambiguous
@@ -41,6 +41,9 @@ class TrainRun:
     train: TrainConfig = field(default_factory=TrainConfig)
     resume: bool = False
     overwrite: bool = False
+    kind: str = "blended-cnmp"  # or a baseline: baseline-concat, knn (affcli/model/kinds.py)
+    baseline: BaselineConfig = field(default_factory=BaselineConfig)  # options of baseline-concat
+    objects: list[str] | None = None  # train on these objects only (names or families); None = all
 
 
 def default_run_dir(dataset: Path) -> Path:
@@ -55,7 +58,8 @@ def dataset_hash(ro: Rollouts) -> str:
 
 
 def source_tuples(src: dict, cache: dict) -> TupleSet:
-    """The tuple set of one data source {path, rows: train|test|all, hash}, checked against its hash."""
+    """The tuple set of one data source {path, rows: train|test|all, hash[, objects]}, checked
+    against its hash. `objects` (indices) restricts the training rows to those objects."""
     path = src["path"]
     if path not in cache:
         cache[path] = load_rollouts(path)
@@ -64,6 +68,8 @@ def source_tuples(src: dict, cache: dict) -> TupleSet:
         raise InputError(f"dataset {path} changed since this run started (manifest hash differs); "
                          "train a new run instead of resuming")
     mask = {"train": ro.train_mask(), "test": ~ro.train_mask(), "all": np.ones(ro.n, bool)}[src["rows"]]
+    if src["rows"] == "train" and src.get("objects") is not None:
+        mask = mask & np.isin(ro.object, src["objects"])
     rows = np.flatnonzero(mask)
     if rows.size == 0:
         raise InputError(f"dataset {path} has no {src['rows']} rollouts")
@@ -75,8 +81,8 @@ class Session:
     """Everything the loop needs; built from a run's meta (plus a checkpoint when resuming)."""
 
     meta: dict
-    model: BlendedCNMP
-    optimizer: torch.optim.Optimizer
+    model: torch.nn.Module  # a model kind of affcli/model/kinds.py
+    optimizer: torch.optim.Optimizer | None  # None for the nearest-neighbour index
     sampler: Sampler
     evaluator: Evaluator
     rng: np.random.Generator
@@ -94,17 +100,19 @@ def build_session(meta: dict, ckpt: checkpoint.Checkpoint | None = None, init_we
     device = torch.device("cuda" if tcfg.device in ("auto", "cuda") and torch.cuda.is_available() else "cpu")
     if tcfg.device == "cuda" and device.type != "cuda":
         raise ConfigError("train.device is cuda but no CUDA device is available")
-    torch.manual_seed(tcfg.seed)
-    model = BlendedCNMP(channels, mcfg)
-    for src in (init_weights, ckpt):
-        if src is not None:
-            checkpoint.load_weights(model, src)
-    model.to(device)
-    optimizer = torch.optim.Adam(model.parameters(), lr=tcfg.lr)
     cache: dict = {}
     sources = [(source_tuples(s, cache), float(s["weight"])) for s in meta["sources"]]
     sampler = Sampler(sources, channels, norm)
     evaluator = Evaluator({name: source_tuples(s, cache) for name, s in meta["eval_sets"].items()}, channels, norm, tcfg.seed)
+    torch.manual_seed(tcfg.seed)
+    model = build_model(meta, channels, mcfg, sampler)
+    if meta["model_kind"] == "knn":
+        meta = {**meta, "knn_size": int(model.image.shape[0])}
+    for src in (init_weights, ckpt):
+        if src is not None:
+            checkpoint.load_weights(model, src)
+    model.to(device)
+    optimizer = torch.optim.Adam(model.parameters(), lr=tcfg.lr) if meta["model_kind"] in TRAINABLE else None
     rng = np.random.default_rng(tcfg.seed)
     step = 0
     if ckpt is not None:
@@ -116,21 +124,35 @@ def build_session(meta: dict, ckpt: checkpoint.Checkpoint | None = None, init_we
     return Session(meta, model, optimizer, sampler, evaluator, rng, device, step)
 
 
-def new_meta(dataset: Path, mcfg: ModelConfig, tcfg: TrainConfig) -> dict:
+def new_meta(dataset: Path, mcfg: ModelConfig, tcfg: TrainConfig, kind: str = "blended-cnmp",
+             baseline: BaselineConfig | None = None, objects: list[str] | None = None) -> dict:
     """Meta of a new training run on a dataset's training split (normalisation fitted on it)."""
+    check_kind(kind)
     ro = load_rollouts(dataset)
     channels = Channels.from_manifest(ro.manifest)
     mcfg.validate(channels)
     tcfg.validate()
-    train_rows = np.flatnonzero(ro.train_mask())
+    train_mask = ro.train_mask()
+    chosen = None
+    if objects:
+        chosen = select_objects(ro.manifest["objects"], objects)
+        train_mask &= np.isin(ro.object, chosen)
+    train_rows = np.flatnonzero(train_mask)
     if train_rows.size == 0:
-        raise InputError(f"dataset {dataset} has no training rollouts (every object is in the test split)")
-    src = {"path": str(Path(dataset).resolve()), "hash": dataset_hash(ro)}
+        raise InputError(f"dataset {dataset} has no training rollouts (every object is in the test split"
+                         + (" or not among --objects)" if objects else ")"))
+    src = {"path": str(Path(dataset).resolve()), "hash": dataset_hash(ro), "objects": chosen}
     eval_sets = {"train": {**src, "rows": "train"}}
     if (~ro.train_mask()).any():
         eval_sets["test"] = {**src, "rows": "test"}
+    train = to_json(tcfg)
+    extra = {}
+    if kind != "blended-cnmp":
+        train["latents_every"] = 0  # no blended latent to dump
+    if kind == "baseline-concat":
+        extra["baseline"] = to_json((baseline or BaselineConfig()).validate())
     return {
-        "model_kind": MODEL_KIND, "model": to_json(mcfg), "train": to_json(tcfg), "channels": channels.to_json(),
+        "model_kind": kind, **extra, "model": to_json(mcfg), "train": train, "channels": channels.to_json(),
         "norm": Normalizer.fit(ro, train_rows).to_json(), "scenario": ro.manifest["scenario"],
         "dataset": src, "sources": [{**src, "rows": "train", "weight": 1.0}], "eval_sets": eval_sets,
         "objects": [o["name"] for o in ro.manifest["objects"]], "outcomes": ro.manifest["outcomes"],
@@ -149,36 +171,43 @@ class Evaluator:
         self.channels, self.norm, self.seed = channels, norm, seed
         self._batches: dict[tuple, Batch] = {}
 
-    def batch(self, name: str, given: list[str] | None = None) -> Batch:
-        """The fixed evaluation batch of one set and input configuration (built once: its
-        observation draw is seeded, so every call would give the same batch)."""
+    def batch(self, name: str, given: list[str] | None = None, n_obs: int = EVAL_OBS, draw: int = 0) -> Batch:
+        """The fixed evaluation batch of one set, input configuration and observation count
+        (built once: its observation draw is seeded, so every call would give the same batch).
+        Draws differ in the rollouts picked per tuple and in the observation times."""
         given = tuple(given or self.channels.names)
-        key = (name, given)
+        key = (name, given, n_obs, draw)
         if key not in self._batches:
-            rng = np.random.default_rng([self.seed, 7, self.names.index(name)])
-            self._batches[key] = self.sampler.fixed(self.names.index(name), list(given), rng, EVAL_OBS)
+            rng = np.random.default_rng([self.seed, 7, self.names.index(name)] + ([draw] if draw else []))
+            self._batches[key] = self.sampler.fixed(self.names.index(name), list(given), rng, n_obs)
         return self._batches[key]
 
+    def n_obs(self, model: torch.nn.Module) -> int:
+        """Observations per given channel for a model kind: the baselines read whole trajectories."""
+        return self.channels.T if model.full_trajectories else EVAL_OBS
+
     @torch.no_grad()
-    def errors(self, model: BlendedCNMP, device) -> dict[str, dict[str, float]]:
+    def errors(self, model: torch.nn.Module, device) -> dict[str, dict[str, float]]:
         out = {}
         for name in self.names:
-            batch = self.batch(name).to(device)
+            batch = self.batch(name, n_obs=self.n_obs(model)).to(device)
             pred = predict_batch(model, batch)
             out[name] = rms_errors(pred, batch, self.channels, self.norm)
         return out
 
 
-def predict_batch(model: BlendedCNMP, batch: Batch) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
-    latent = model.encode(batch.image, batch.obs_t, batch.obs_y, batch.obs_mask, batch.weights)
-    return model.decode(latent, batch.tgt_t, model.names)
+def predict_batch(model: torch.nn.Module, batch: Batch) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
+    return model.predict(batch)
 
 
-def rms_errors(pred: dict, batch: Batch, channels: Channels, norm: Normalizer) -> dict[str, float]:
-    """Per channel RMS of the predicted mean over the samples that have the channel."""
+def rms_errors(pred: dict, batch: Batch, channels: Channels, norm: Normalizer, rows: np.ndarray | None = None) -> dict[str, float]:
+    """Per channel RMS of the predicted mean over the samples that have the channel (and are
+    among `rows`, a (B,) bool mask, when given)."""
     out = {}
     for c, name in enumerate(channels.names):
         mask = batch.present[:, c].bool().cpu().numpy()
+        if rows is not None:
+            mask = mask & rows
         if not mask.any():
             continue
         mean = pred[name][0].cpu().numpy()[mask]
@@ -190,11 +219,13 @@ def rms_errors(pred: dict, batch: Batch, channels: Channels, norm: Normalizer) -
 
 
 @torch.no_grad()
-def ambiguity_thresholds(model: BlendedCNMP, evaluator: Evaluator, device) -> dict[str, float]:
+def ambiguity_thresholds(model: torch.nn.Module, evaluator: Evaluator, device) -> dict[str, float]:
     """Per channel: AMBIGUITY_FACTOR x the AMBIGUITY_QUANTILE of the per-tuple mean predicted std
     (normalised units) on training tuples with every channel given: a query whose std is far above
     what a fully conditioned training tuple gets has more than one plausible answer."""
-    batch = evaluator.batch("train").to(device)
+    if not model.has_std:
+        return {}
+    batch = evaluator.batch("train", n_obs=evaluator.n_obs(model)).to(device)
     pred = predict_batch(model, batch)
     out = {}
     for c, name in enumerate(model.names):
@@ -206,7 +237,7 @@ def ambiguity_thresholds(model: BlendedCNMP, evaluator: Evaluator, device) -> di
 
 
 @torch.no_grad()
-def tuple_latents(model: BlendedCNMP, evaluator: Evaluator, device) -> np.ndarray:
+def tuple_latents(model: torch.nn.Module, evaluator: Evaluator, device) -> np.ndarray:
     batch = evaluator.batch("train").to(device)
     return model.encode(batch.image, batch.obs_t, batch.obs_y, batch.obs_mask, batch.weights).cpu().numpy()
 
@@ -222,8 +253,11 @@ def fit(s: Session, run_dir: Path, progress: bool = True) -> Path:
     with _progress(progress, s.step, tcfg.steps) as bar:
         task = bar.add_task("train", total=tcfg.steps, completed=s.step, loss="-", info="")
         s.model.train()
+        if s.step == 0 and tcfg.latents_every and s.model.has_latent:
+            _save_latents(s, run_dir)  # the initial latents: where the PCA figure's trajectories start
         while s.step < tcfg.steps:
-            batch = s.sampler.draw(s.rng, tcfg.batch_size, tcfg.max_obs, tcfg.n_targets, tcfg.keep_prob).to(s.device)
+            batch = s.sampler.draw(s.rng, tcfg.batch_size, tcfg.max_obs, tcfg.n_targets, tcfg.keep_prob,
+                                   full=s.model.full_trajectories).to(s.device)
             loss, per = s.model.loss(batch)
             s.optimizer.zero_grad(set_to_none=True)
             loss.backward()
@@ -239,13 +273,21 @@ def fit(s: Session, run_dir: Path, progress: bool = True) -> Path:
                 metrics.write(json.dumps(rec) + "\n")
                 metrics.flush()
                 bar.update(task, info=_summary(rms))
-            if tcfg.latents_every and (s.step % tcfg.latents_every == 0 or done):
+            if tcfg.latents_every and s.model.has_latent and (s.step % tcfg.latents_every == 0 or done):
                 _save_latents(s, run_dir)
             if s.step % tcfg.checkpoint_every == 0 or done:
                 last = save_session(s, run_dir)
             bar.update(task, completed=s.step, loss=f"{loss.item():.3f}")
     metrics.close()
     return last if last is not None else checkpoint.resolve(run_dir)
+
+
+def index_only(s: Session, run_dir: Path) -> Path:
+    """A model without training (nearest neighbour): one metrics line and one checkpoint."""
+    rms = s.evaluator.errors(s.model, s.device)
+    with open(run_dir / "metrics.jsonl", "a") as f:
+        f.write(json.dumps({"step": 0, "rms": rms}) + "\n")
+    return save_session(s, run_dir)
 
 
 def save_session(s: Session, run_dir: Path) -> Path:
@@ -319,10 +361,14 @@ def train(run: TrainRun, progress: bool = True, steps_override: int | None = Non
     """Train (or resume) a run; returns the final checkpoint folder."""
     out = Path(run.out) if run.out is not None else default_run_dir(run.dataset)
     # a fresh run checks its dataset before prepare_run_dir may clear an old run (--overwrite)
-    meta = None if run.resume else new_meta(run.dataset, run.model, run.train)
+    fresh = lambda: new_meta(run.dataset, run.model, run.train, run.kind, run.baseline, run.objects)  # noqa: E731
+    meta = None if run.resume else fresh()
     ckpt = prepare_run_dir(out, run.resume, run.overwrite)
     if ckpt is None:
-        return fit(build_session(meta or new_meta(run.dataset, run.model, run.train)), out, progress)
+        s = build_session(meta or fresh())
+        if s.optimizer is None:  # the nearest-neighbour index: built, evaluated once, saved
+            return index_only(s, out)
+        return fit(s, out, progress)
     meta = dict(ckpt.meta)
     if steps_override is not None:
         meta["train"] = {**meta["train"], "steps": steps_override}

@@ -17,6 +17,7 @@ from affcli import checkpoint
 from affcli.data.tuples import load_rollouts
 from affcli.errors import ConfigError, InputError
 from affcli.model.config import Channels
+from affcli.model.kinds import TRAINABLE
 from affcli.train import build_session, dataset_hash, fit, prepare_run_dir
 
 
@@ -45,6 +46,8 @@ def transfer_meta(parent: checkpoint.Checkpoint, run: TransferRun) -> dict:
     if run.steps < 1:
         raise ConfigError(f"--steps must be ≥ 1, got {run.steps}")
     meta = parent.meta
+    if meta.get("model_kind", "blended-cnmp") not in TRAINABLE:
+        raise InputError(f"checkpoint {parent.path} is a {meta.get('model_kind')!r} model, which has nothing to train")
     channels = Channels.from_json(meta["channels"])
     demo = load_rollouts(run.demo)
     if demo.manifest["scenario"] != meta["scenario"]:
@@ -57,7 +60,9 @@ def transfer_meta(parent: checkpoint.Checkpoint, run: TransferRun) -> dict:
     replay = Path(run.replay) if run.replay is not None else Path(meta["dataset"]["path"])
     replay_ro = load_rollouts(replay)
     demo_src = {"path": str(Path(run.demo).resolve()), "hash": dataset_hash(demo)}
-    replay_src = {"path": str(replay.resolve()), "hash": dataset_hash(replay_ro)}
+    replay_src = {"path": str(replay.resolve()), "hash": dataset_hash(replay_ro),
+                  # replay what the parent trained on: the same objects when it used a subset
+                  "objects": meta["dataset"].get("objects") if run.replay is None else None}
     sources = [{**demo_src, "rows": "all", "weight": 1.0 - run.replay_ratio}]
     if run.replay_ratio > 0:
         sources.append({**replay_src, "rows": "train", "weight": run.replay_ratio})

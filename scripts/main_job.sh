@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The main job on a small default, end to end: collect insert and grasp, train the blended CNMP on
-# each (its held-out RMS table per channel is the evaluation), then answer the user's short-form
-# query from a held-out rollout with the newest checkpoint.
+# each, evaluate it on the held-out objects for every input configuration (reports/main-job/EVAL),
+# then answer the user's short-form query from a held-out rollout with the newest checkpoint.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 . .venv/bin/activate
@@ -11,6 +11,7 @@ for s in insert grasp; do
   affcli dataset validate "datasets/$s-small.zarr"
   affcli dataset info "datasets/$s-small.zarr"
   affcli train "datasets/$s-small.zarr" --out "checkpoints/$s-small" --steps "$STEPS" --seed 0 --overwrite
+  affcli eval "checkpoints/$s-small" --draws 3 --out "reports/main-job/eval-$s"
 done
 # with the default K=4, grasp rollout 8 is cuboid_36 (a held-out object) lifted by the UR10
 affcli dataset export datasets/grasp-small.zarr --rollout 8 --out reports/main-job/input

@@ -7,7 +7,8 @@ from typing import Optional
 
 import typer
 
-HELP = "Train the blended multi-channel CNMP on a dataset's training split (checkpoints, metrics, latents)."
+HELP = ("Train the blended multi-channel CNMP (or a baseline: --model baseline-concat | knn) on a dataset's "
+        "training split (checkpoints, metrics, latents).")
 
 
 def train(
@@ -21,9 +22,15 @@ def train(
     resume: bool = typer.Option(False, "--resume", help="Continue the run in --out from its last checkpoint."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing run folder."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress line."),
+    model: str = typer.Option("blended-cnmp", "--model", help="blended-cnmp (ours), baseline-concat (Zambelli-style concatenation) or knn (nearest training rollout)."),
+    loss: str = typer.Option("nll", "--loss", help="baseline-concat: nll or mse."),
+    time: bool = typer.Option(True, "--time/--no-time", help="baseline-concat: append the step's time features to its input."),
+    objects: Optional[list[str]] = typer.Option(None, "--objects", help="Train on these objects only (names or families, e.g. roll's cylinder); repeatable."),
 ) -> None:
     from affcli.cli.console import echo_checkpoint
+    from affcli.model.baseline import BaselineConfig
     from affcli.model.config import load_config_file
+    from affcli.model.kinds import check_kind
     from affcli.train import TrainRun, train as run_train
 
     mcfg, tcfg = load_config_file(config)
@@ -32,6 +39,9 @@ def train(
             setattr(tcfg, name, value)
     if resume and any(v is not None for v in (batch_size, lr, seed, config)):
         typer.echo("affcli: --resume continues with the run's own configuration; only --steps is taken from the command line", err=True)
-    path = run_train(TrainRun(dataset, out, mcfg, tcfg, resume, overwrite), progress=not quiet,
+    check_kind(model)
+    names = [o for item in objects or [] for o in item.split(",") if o.strip()] or None
+    run = TrainRun(dataset, out, mcfg, tcfg, resume, overwrite, model, BaselineConfig(loss, time).validate(), names)
+    path = run_train(run, progress=not quiet,
                      steps_override=steps if resume else None)
     echo_checkpoint(path)

@@ -35,11 +35,17 @@ class Batch:
     tgt_y: dict[str, torch.Tensor]  # channel -> (B, K, d)
     present: torch.Tensor  # (B, C) 1 where the tuple has the channel (loss mask)
     weights: torch.Tensor  # (B, C) blending weights: ≥ 0, sum 1 per row, 0 for channels not given
+    tuples: np.ndarray | None = None  # (B,) index of each sample's tuple in its set (evaluation batches)
 
     def to(self, device) -> Batch:
         move = lambda d: {k: v.to(device) for k, v in d.items()}  # noqa: E731
         return Batch(self.image.to(device), move(self.obs_t), move(self.obs_y), move(self.obs_mask),
-                     move(self.tgt_t), move(self.tgt_y), self.present.to(device), self.weights.to(device))
+                     move(self.tgt_t), move(self.tgt_y), self.present.to(device), self.weights.to(device), self.tuples)
+
+    @property
+    def given(self) -> torch.Tensor:
+        """(B, C) bool: the channels given to the model (the others are to be generated)."""
+        return self.weights > 0
 
 
 def blend_weights(given: np.ndarray, agent_cols: np.ndarray, raw: np.ndarray | None = None) -> np.ndarray:
@@ -77,8 +83,11 @@ class Sampler:
         if not self.sources:
             raise InputError("no tuples to sample from")
 
-    def draw(self, rng: np.random.Generator, batch_size: int, max_obs: int, n_targets: int, keep_prob: float) -> Batch:
-        """A training batch: random tuples, random channel subsets, random convex blending weights."""
+    def draw(self, rng: np.random.Generator, batch_size: int, max_obs: int, n_targets: int, keep_prob: float,
+             full: bool = False) -> Batch:
+        """A training batch: random tuples, random channel subsets, random convex blending weights.
+        full: the observations are the whole time grid in order (the next-step baselines read
+        given channels step by step); the random stream is the same either way."""
         parts = []
         for (src, _), b in zip(self.sources, _split_counts(batch_size, [w for _, w in self.sources])):
             if b:
@@ -94,11 +103,16 @@ class Sampler:
         n_obs = rng.integers(1, max_obs + 1, size=(B, C))
         obs_idx = rng.integers(self.channels.T, size=(B, C, max_obs))
         tgt_idx = rng.integers(self.channels.T, size=(B, C, n_targets))
+        if full:
+            T = self.channels.T
+            obs_idx = np.broadcast_to(np.arange(T), (B, C, T))
+            n_obs = np.full((B, C), T)
         return self._assemble(rows, present, weights, n_obs, obs_idx, tgt_idx)
 
     def fixed(self, ts_index: int, given: list[str], rng: np.random.Generator, n_obs: int) -> Batch:
         """Every tuple of source `ts_index` once, with `given` channels (where present) at equal
-        weights, n_obs random observations each and the whole time grid as targets (evaluation)."""
+        weights, n_obs random observations each (n_obs = T: the whole grid in order) and the whole
+        time grid as targets (evaluation). Batch.tuples maps samples to tuples."""
         src = self.sources[ts_index][0]
         rows, present = src.gather(np.arange(src.n), rng)
         given_cols = np.array([n in given for n in self.names])
@@ -110,7 +124,11 @@ class Sampler:
         weights = blend_weights(keep, self.agent_cols)
         obs_idx = np.argsort(rng.random((B, C, T)), axis=-1)[..., :n_obs]  # distinct times per channel
         tgt_idx = np.broadcast_to(np.arange(T), (B, C, T))
-        return self._assemble(rows, present, weights, np.full((B, C), n_obs), obs_idx, tgt_idx)
+        if n_obs >= T:
+            obs_idx = tgt_idx
+        batch = self._assemble(rows, present, weights, np.full((B, C), min(n_obs, T)), obs_idx, tgt_idx)
+        batch.tuples = np.flatnonzero(usable)
+        return batch
 
     def _assemble(self, rows, present, weights, n_obs, obs_idx, tgt_idx) -> Batch:
         T, max_obs = self.channels.T, obs_idx.shape[-1]

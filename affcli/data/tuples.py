@@ -133,3 +133,19 @@ def build_tuples(ro: Rollouts, rows: np.ndarray | None = None) -> TupleSet:
         fill[g, a] += 1
     key_dicts = [{k: int(v) for k, v in zip(keys, u)} for u in uniq]
     return TupleSet(ro, members, counts, key_dicts)
+
+
+def object_family(obj: dict) -> str | None:
+    """An object's family (roll: every cylinder is "cylinder"): a scenario config has it at the top
+    level, a manifest in the object's params."""
+    return obj.get("family") or obj.get("params", {}).get("family")
+
+
+def select_objects(objects: list[dict], names: list[str]) -> list[int]:
+    """Indices of the objects named by `names`: an object's name or its family."""
+    known = {o["name"] for o in objects} | {f for o in objects if (f := object_family(o))}
+    unknown = [n for n in names if n not in known]
+    if unknown:
+        raise InputError(f"unknown object(s) {unknown}; the dataset has {sorted(known)}")
+    return [i for i, o in enumerate(objects) if o["name"] in names or object_family(o) in names]
+

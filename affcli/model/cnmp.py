@@ -133,6 +133,10 @@ def gaussian_nll(y: torch.Tensor, mean: torch.Tensor, std: torch.Tensor, beta: f
 
 
 class BlendedCNMP(nn.Module):
+    full_trajectories = False  # trains on random observation and target points
+    has_latent = True  # encode() gives the blended L^F (latent dumps, the PCA figure)
+    has_std = True
+
     def __init__(self, channels: Channels, cfg: ModelConfig):
         super().__init__()
         self.channels, self.cfg = channels, cfg.validate(channels)
@@ -163,6 +167,11 @@ class BlendedCNMP(nn.Module):
         for name in want:
             out[name] = self.object_decoder(latent) if name == "object" else self.decoders[name](latent, tgt_t[name])
         return out
+
+    def predict(self, batch: Batch, want: list[str] | None = None) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
+        """Mean and std of every (wanted) channel at the batch's targets, from its given channels."""
+        latent = self.encode(batch.image, batch.obs_t, batch.obs_y, batch.obs_mask, batch.weights)
+        return self.decode(latent, batch.tgt_t, want or self.names)
 
     def loss(self, batch: Batch) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         """Total loss and the per-channel mean NLL over the samples that have the channel."""

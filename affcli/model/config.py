@@ -88,7 +88,7 @@ class TrainConfig:
     # (a sample that would keep none keeps one at random), so every non-empty subset is seen
     eval_every: int = 250  # steps between held-out evaluations (progress line + metrics.jsonl)
     checkpoint_every: int = 1000  # steps between checkpoints (one is always written at the end)
-    latents_every: int = 500  # steps between dumps of every training tuple's latent (0 = never)
+    latents_every: int = 100  # steps between dumps of every training tuple's latent (0 = never)
     seed: int = 0
     device: str = "auto"  # auto = cuda when available, else cpu
     threads: int = 0  # torch CPU threads (0 = torch's default)

@@ -1,0 +1,37 @@
+"""`affcli report SCENARIO`: collect if needed, train our model (several seeds) and the baselines,
+evaluate them and write the report next to the paper's numbers."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+HELP = ("Reproduce the paper's tables and figures for a scenario: trains our model with several seeds and "
+        "the baselines, evaluates them, writes docs/results/SCENARIO/report.md (resumable).")
+
+
+def report(
+    scenario: str = typer.Argument(..., help="insert, grasp, roll or move."),
+    seeds: int = typer.Option(3, "--seeds", min=1, help="Training seeds of our model."),
+    baselines: str = typer.Option("all", "--baselines", help="Comma-separated baselines to train and compare (concat-nll-notime, concat-mse-notime, concat-nll-time, concat-mse-time, knn), all, or none."),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", help="Report folder (default docs/results/SCENARIO)."),
+    runs: Optional[Path] = typer.Option(None, "--runs", help="Folder of the report's training runs (default checkpoints/report/SCENARIO)."),
+    dataset: Optional[Path] = typer.Option(None, "--dataset", help="Dataset store (default datasets/SCENARIO.zarr; collected when missing)."),
+    config: Optional[Path] = typer.Option(None, "--config", help="TOML with [model] and [train] tables for every run."),
+    steps: Optional[int] = typer.Option(None, "--steps", min=1, help="Training steps of every run (default: the config's)."),
+    transfer_steps: int = typer.Option(1500, "--transfer-steps", min=1, help="roll: steps of each transfer run."),
+    no_transfer: bool = typer.Option(False, "--no-transfer", help="roll: skip the transfer table (Table III)."),
+    draws: int = typer.Option(5, "--draws", min=1, help="Evaluation draws per run."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the collection when the dataset is missing (training seeds are 0..seeds-1)."),
+    rollouts_per_object: Optional[int] = typer.Option(None, "--rollouts-per-object", min=1, help="Collection size when the dataset is missing (small runs)."),
+    threads: int = typer.Option(0, "--threads", min=0, help="torch threads per run (0 = default)."),
+) -> None:
+    from affcli.report import BASELINES, ReportPlan, build_report
+
+    chosen = BASELINES if baselines == "all" else () if baselines == "none" else tuple(b.strip() for b in baselines.split(",") if b.strip())
+    plan = ReportPlan(scenario, seeds, chosen, out, runs, dataset, config, steps, transfer_steps, not no_transfer,
+                      draws, seed, rollouts_per_object, threads)
+    path = build_report(plan)
+    print(f"report {path}")
