@@ -19,6 +19,11 @@ from affcli.sim.urdf import composed_urdf
 from affcli.sim.world import World
 
 
+# PyBullet's default position gain for POSITION_CONTROL (Agent._command leaves it): the joint velocity
+# becomes POSITION_GAIN * (target - q) / dt, a first-order lag with time constant dt / POSITION_GAIN
+POSITION_GAIN = 0.1
+
+
 @dataclass
 class _Joint:
     index: int
@@ -249,11 +254,13 @@ class Agent:
             out.append(seed)
         return np.array(out)
 
-    def run(self, q_path: np.ndarray | None, closure_to: float | None, duration: float, hz: float = 60.0, guard=None) -> None:
+    def run(self, q_path: np.ndarray | None, closure_to: float | None, duration: float, hz: float = 60.0, guard=None,
+            closure_path: np.ndarray | None = None) -> None:
         """Follow `q_path` (waypoints spread evenly over `duration`) while ramping the gripper closure
-        to `closure_to`. Targets are interpolated at every physics step (240 Hz); one action sample is
-        recorded per control tick (`hz`). `guard(agent)` is checked after every physics step and may
-        return True to stop the arm where it is (a guarded move)."""
+        to `closure_to`, or, with `closure_path` ((n,) one closure per waypoint), following it like the
+        joints (replaying a recorded or generated action). Targets are interpolated at every physics
+        step (240 Hz); one action sample is recorded per control tick (`hz`). `guard(agent)` is checked
+        after every physics step and may return True to stop the arm where it is (a guarded move)."""
         world = self.world
         sub = max(1, int(round(1.0 / (hz * world.dt))))
         steps = max(1, int(round(duration * hz))) * sub
@@ -267,6 +274,8 @@ class Agent:
                 j = min(i + 1, len(q_path) - 1)
                 w = pos - i
                 self.q_cmd = np.clip((1 - w) * q_path[i] + w * q_path[j], self.lower, self.upper)
+                if closure_path is not None:
+                    self.closure_cmd = float(np.clip((1 - w) * closure_path[i] + w * closure_path[j], 0.0, 1.0))
             if closure_to is not None:
                 self.closure_cmd = c0 + s * (closure_to - c0)
                 self._update_locks(closing=closure_to > c0)
@@ -282,6 +291,18 @@ class Agent:
                 self.recording.append(self.action_sample())
                 for hook in self.tick_hooks:
                     hook()
+
+    def replay(self, action: np.ndarray, duration: float) -> None:
+        """Follow a recorded or generated action ((n, dof): arm joints + gripper closure, evenly spread
+        over `duration` s). A recording is what the arm did, not what it was commanded, and position
+        control follows a moving target with a first-order lag of dt / POSITION_GAIN (42 ms): played
+        as plain targets, a recorded motion would come out lagged twice, and a strike's peak speed
+        with it. So the command leads the path by that lag (velocity feed-forward), and the arm moves
+        as recorded."""
+        q = np.asarray(action, dtype=float)
+        lead = self.world.dt / POSITION_GAIN
+        velocity = np.gradient(q[:, :-1], duration / max(len(q) - 1, 1), axis=0) if len(q) > 1 else 0.0 * q[:, :-1]
+        self.run(q[:, :-1] + lead * velocity, None, duration, closure_path=q[:, -1])
 
     def move_to(self, pos, quat, duration: float, n_way: int = 20, closure_to: float | None = None, guard=None, smooth: bool = True) -> float:
         """Straight-line TCP motion; returns the IK position error at the goal (m)."""

@@ -37,7 +37,7 @@ from affcli.sim.camera import render_depth
 from affcli.sim.objects import rest_height
 from affcli.sim.robots import get_agent
 from affcli.sim.scenarios.common import Rollout, camera, object_start, place_object, require
-from affcli.sim.scenarios.pushing import MotionRecorder, approach, checked_move, half_extent, hand_quat
+from affcli.sim.scenarios.pushing import MotionRecorder, approach, checked_move, half_extent, hand_quat, recorded_rollout
 
 OUTCOMES = ["missed", "reached"]
 ACTIONS = ["push", "strike", "demo"]
@@ -123,11 +123,8 @@ def run(world, cfg: dict, item: dict, rng: np.random.Generator, agents) -> Rollo
     if obj["action"] == "strike":
         calibrated = flick_speed if item["action"] == "demo" else partial(strike_duration, agents=agents)
         strength = calibrated(world, cfg, obj, heading=heading, distance=distance)
-    world.reset()  # calibration runs may have used the world
-    body = place_object(world, obj, [*pos, yaw])
+    body, start = start_state(world, obj, [*pos, yaw])  # a fresh world: calibration runs may have used it
     depth = render_depth(world, camera(cfg))
-    p, cid = world.p, world.cid
-    start = np.array(p.getBasePositionAndOrientation(body, physicsClientId=cid)[0])
     d = np.array([math.cos(heading), math.sin(heading)])
     target = np.array([*(start[:2] + distance * d), start[2]])
 
@@ -135,11 +132,8 @@ def run(world, cfg: dict, item: dict, rng: np.random.Generator, agents) -> Rollo
         rec = experimenter(world, cfg, obj, body, start, d, target, strength)
         action = np.zeros((len(rec.effect), get_agent("xarm7").dof))
     else:
-        agent = agents(get_agent("xarm7"))
-        rec = MotionRecorder(p, cid, body, start, agent.body)
-        agent.tick_hooks.append(rec)
-        robot_move(agent, cfg, item["action"], obj, body, start, d, target, strength)
-        action = np.array(agent.recording)
+        rec, action = recorded_rollout(
+            agents, "xarm7", body, start, lambda agent: robot_move(agent, cfg, item["action"], obj, body, start, d, target, strength))
 
     final = rec.position()
     err = float(np.linalg.norm(final[:2] - target[:2]))
@@ -153,6 +147,14 @@ def run(world, cfg: dict, item: dict, rng: np.random.Generator, agents) -> Rollo
             "split": np.array([item["split"]], dtype=np.float32),
         },
     )
+
+
+def start_state(world, obj: dict, pose) -> tuple[int, np.ndarray]:
+    """Reset the world and place `obj` at `pose` (x, y, z, yaw; a stored `object_pose` rebuilds its
+    rollout's start exactly); returns (body, the settled position of its centre (3,))."""
+    world.reset()
+    body = place_object(world, obj, pose)
+    return body, np.array(world.p.getBasePositionAndOrientation(body, physicsClientId=world.cid)[0])
 
 
 # -- the robot --------------------------------------------------------------------------------------
@@ -208,10 +210,8 @@ def _calibrated(world, cfg: dict, obj: dict, kind: str, controls, trial, heading
         moved = np.zeros((len(headings), len(controls)))
         for i, h in enumerate(headings):
             for j, c in enumerate(controls):
-                world.reset()
                 yaw = h if obj.get("face_target", False) else 0.0
-                body = place_object(world, obj, [*cfg["place"]["xy"], rest_height(obj), yaw])
-                start = np.array(world.p.getBasePositionAndOrientation(body, physicsClientId=world.cid)[0])
+                body, start = start_state(world, obj, [*cfg["place"]["xy"], rest_height(obj), yaw])
                 trial(body, start, np.array([math.cos(h), math.sin(h)]), float(c))
                 end = np.array(world.p.getBasePositionAndOrientation(body, physicsClientId=world.cid)[0])
                 moved[i, j] = float(np.linalg.norm(end[:2] - start[:2]))

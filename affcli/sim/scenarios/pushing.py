@@ -13,7 +13,7 @@ import numpy as np
 
 from affcli.errors import ConfigError
 from affcli.sim.objects import extent_along
-from affcli.sim.robots import down_quat
+from affcli.sim.robots import down_quat, get_agent
 
 POSES = ("down", "palm")
 IK_TOLERANCE = 0.01  # m: a goal the arm misses by more would record a wrong action silently
@@ -66,6 +66,19 @@ class MotionRecorder:
         """Horizontal distance from the last contact to now (m); all of the motion if never touched."""
         ref = self.start if self.last_contact is None else self.last_contact
         return float(np.linalg.norm(self.position()[:2] - ref[:2]))
+
+
+def recorded_rollout(agents, name: str, body: int, start, drive, hooks=()) -> tuple[MotionRecorder, np.ndarray]:
+    """Load agent `name` (through the `agents` loader), record the object's motion at every control tick
+    while `drive(agent)` moves the arm, and return (recorder, the agent's action (n, dof): measured
+    joints + closure per tick). One function for a scripted rollout (roll, move) and for executing a
+    generated action (imitate), so that both are measured the same way. `hooks`: further tick hooks
+    (run after the recorder), e.g. a pose trace for a video."""
+    agent = agents(get_agent(name))
+    rec = MotionRecorder(agent.p, agent.world.cid, body, np.asarray(start, dtype=float), agent.body)
+    agent.tick_hooks.extend([rec, *hooks])
+    drive(agent)
+    return rec, np.array(agent.recording)
 
 
 def checked_move(agent, goal, quat, duration: float, what: str, **kw) -> None:

@@ -20,7 +20,7 @@ from affcli.errors import ConfigError
 from affcli.sim.camera import render_depth
 from affcli.sim.robots import get_agent
 from affcli.sim.scenarios.common import Rollout, camera, object_start, place_object, require
-from affcli.sim.scenarios.pushing import POSES, MotionRecorder, approach, checked_move, half_extent, hand_quat, heading_of
+from affcli.sim.scenarios.pushing import POSES, approach, checked_move, half_extent, hand_quat, heading_of, recorded_rollout
 
 OUTCOMES = ["not_rolled", "rolled"]
 ACTIONS = ["push", "push_fingers", "push_palm"]
@@ -98,18 +98,19 @@ def run(world, cfg: dict, item: dict, rng: np.random.Generator, agents) -> Rollo
     pre = np.array([*(start[:2] - behind * d), act["height"]])
     end = np.array([*(pre[:2] + (m["standoff"] + m["push_depth"]) * d), act["height"]])
 
-    agent = agents(get_agent(item["agent"]))
-    rec = MotionRecorder(p, cid, body, start, agent.body)
-    agent.tick_hooks.append(rec)
     what = f"roll {item['action']} {item['direction']}"
-    approach(agent, quat, pre, act["closure"], m, what, ready=act.get("ready"))
-    checked_move(agent, end, quat, m["push"], what)
-    agent.wait(m["wait"])
+
+    def push(agent) -> None:
+        approach(agent, quat, pre, act["closure"], m, what, ready=act.get("ready"))
+        checked_move(agent, end, quat, m["push"], what)
+        agent.wait(m["wait"])
+
+    rec, action = recorded_rollout(agents, item["agent"], body, start, push)
 
     rolled_dist = rec.travel_after_contact() if rec.last_contact is not None else 0.0
     outcome = OUTCOMES.index("rolled" if rolled_dist > m["rolled_threshold"] else "not_rolled")
     return Rollout(
-        effect=np.array(rec.effect), action=np.array(agent.recording), depth=depth, outcome=outcome,
+        effect=np.array(rec.effect), action=action, depth=depth, outcome=outcome,
         extras={
             "direction": np.array([DIRECTIONS.index(item["direction"])], dtype=np.float32),
             "object_pose": np.array([*pos, yaw], dtype=np.float32),

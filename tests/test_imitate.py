@@ -1,0 +1,193 @@
+"""`affcli imitate` on a tiny real run: a small move collection and demo store (real CLI), a tiny
+model trained on it; imitation executes end to end and writes its table, a recorded action replays
+to its recorded effect, ambiguous actions are refused, clipping is reported, bad input exits 2."""
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+import torch
+
+from conftest import run_cli
+from test_model import TINY  # the tiny model and train settings (threads = 1)
+from test_move import quick_config
+
+
+@pytest.fixture(scope="module")
+def move_run(tmp_path_factory):
+    """(robot store, demo store, run folder): 2 robot rollouts and 1 demo per object, 200 steps."""
+    root = tmp_path_factory.mktemp("imitate")
+    robot, demos, run, cfg = root / "move.zarr", root / "demos.zarr", root / "run", quick_config(root)
+    run_cli("collect", "move", "--config", str(cfg), "-k", "2", "--out", str(robot), "-q", check_rc=0)
+    run_cli("collect", "move", "--config", str(cfg), "--demos", "-k", "1", "--out", str(demos), "-q", check_rc=0)
+    (root / "tiny.toml").write_text(TINY)
+    run_cli("train", str(robot), "--out", str(run), "--config", str(root / "tiny.toml"), "--steps", "200", "-q", check_rc=0)
+    return robot, demos, run
+
+
+def test_all_executes_and_writes_the_table(move_run, tmp_path):
+    _, demos, run = move_run
+    out = tmp_path / "all"
+    proc = run_cli("imitate", "-c", str(run), "--demo", str(demos), "--all", "--out", str(out), "-q", check_rc=0)
+    assert "success" in proc.stdout and "cylinder_lying" in proc.stdout  # the rich table
+    res = json.loads((out / "imitation.json").read_text())
+    rows = {t["object"]: t for t in res["table"]}
+    assert set(rows) == {"cube", "cylinder_upright", "sphere", "cylinder_lying", "all non-rollable", "all rollable", "all"}
+    assert rows["all"]["n"] == 4 and rows["all rollable"]["n"] == 2
+    for r in res["results"]:
+        assert r["executed"] and not r["refused"]
+        # scored from the simulated object's real final position against the demonstrated one
+        err = np.linalg.norm(np.subtract(r["final"][:2], r["demo_final"][:2]))
+        assert r["error"] == pytest.approx(err, abs=1e-6)
+        assert r["success"] == (r["error"] < 0.03)
+        assert r["rolled"] == (r["travel_after_contact"] > 0.03)
+        assert r["behaviour_ok"] == (r["rolled"] == (r["kind"] == "strike"))
+        assert 3.5 < r["duration"] < 20
+    assert rows["all"]["success"] == sum(r["success"] for r in res["results"])
+    md = (out / "imitation.md").read_text()
+    assert "| object | class | n | success (< 3 cm)" in md and "## Per demo" in md
+
+
+def test_recorded_action_replays_to_its_effect(move_run):
+    """The execution path itself: a stored robot rollout's joints (T = 100, measured), played with
+    the duration read from them, bring the object where the recording says it went."""
+    from affcli import imitate as im
+    from affcli.sim.control import AgentFactory
+    from affcli.sim.world import World
+
+    torch.set_num_threads(1)
+    rollouts, cfg = im.load_demos(move_run[0])  # robot rollouts: same layout as demos
+    from affcli.data.store import DatasetStore
+
+    joints = DatasetStore.open(move_run[0]).read("joints/xarm7").astype(float)
+    with World() as world:
+        agents = AgentFactory(world)
+        for i in (0, 2, 4, 6):  # cube, cylinder_upright (push), sphere, cylinder_lying (strike)
+            demo, q = rollouts[i], joints[i]
+            ex = im.run_execution(world, agents, demo, q, im.playback_duration(q, cfg))
+            err = np.linalg.norm(ex.final[:2] - (ex.start + demo.effect[-1])[:2])
+            moved = np.linalg.norm(demo.effect[-1, :2])
+            # measured: pushes within 0.1 mm, strikes within 2 cm over 10-25 cm of rolling
+            assert moved > 0.08 and err < (0.005 if demo.kind == "push" else 0.03), (demo.object, err)
+            assert (ex.travel_after_contact > im.ROLLED) == (demo.kind == "strike")
+
+
+def test_one_demo_video_csv_json(move_run, tmp_path):
+    import cv2
+
+    _, demos, run = move_run
+    out, video = tmp_path / "one", tmp_path / "vid" / "demo2.mp4"
+    proc = run_cli("imitate", "-c", str(run), "--demo", str(demos), "--index", "2", "--video", str(video),
+                   "--video-fps", "5", "--out", str(out), "--export-rate", "50", "--json", check_rc=0)
+    res = json.loads(proc.stdout)
+    r = res["results"][0]
+    assert r["index"] == 2 and r["object"] == "sphere" and r["executed"]
+    cap = cv2.VideoCapture(str(video))
+    assert cap.isOpened() and cap.get(cv2.CAP_PROP_FRAME_COUNT) >= 5 * r["duration"]
+    ok, frame = cap.read()
+    assert ok and frame.shape == (300, 800, 3) and frame.std() > 10  # two rendered panels, not blank
+    still = cv2.imread(str(video.with_suffix(".png")))
+    assert still.shape == (300, 800, 3)
+    lines = (out / "xarm7_joints.csv").read_text().splitlines()
+    assert lines[0] == "t,j1,j2,j3,j4,j5,j6,j7"
+    csv = np.array([[float(v) for v in ln.split(",")] for ln in lines[1:]])
+    assert csv[0, 0] == 0 and csv[-1, 0] == pytest.approx(r["duration"], abs=1e-5)
+    np.testing.assert_allclose(np.diff(csv[:-1, 0]), 1 / 50, atol=1e-5)
+    action = np.load(out / "xarm7.npy")
+    np.testing.assert_allclose(csv[0, 1:], action[0, :7], atol=1e-5)  # the generated trajectory, in rad
+    np.testing.assert_allclose(csv[-1, 1:], action[-1, :7], atol=1e-5)
+
+
+def _with_threshold(run, tmp_path, value: float):
+    """A copy of the run whose stored xarm7 ambiguity threshold is `value`."""
+    copy = tmp_path / "run-thr"
+    shutil.copytree(run, copy)
+    ckpt = copy / (copy / "latest").read_text().strip()
+    meta = json.loads((ckpt / "meta.json").read_text())
+    original = meta["ambiguity"]["xarm7"]
+    meta["ambiguity"]["xarm7"] = value
+    (ckpt / "meta.json").write_text(json.dumps(meta))
+    return copy, original
+
+
+def test_ambiguous_action_is_refused_unless_forced(move_run, tmp_path):
+    from affcli import imitate as im
+
+    torch.set_num_threads(1)
+    _, demos, run = move_run
+    plain = im.imitate(im.ImitateConfig(checkpoint=run, demo=demos, index=0)).results[0]
+    strict, original = _with_threshold(run, tmp_path, plain.mean_std_norm / 2)  # this std is now "ambiguous"
+    assert plain.ambiguity_threshold == pytest.approx(original) and not plain.ambiguous and plain.executed
+    proc = run_cli("imitate", "-c", str(strict), "--demo", str(demos), "--index", "0")
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert proc.stderr.strip().count("\n") == 0 and "ambiguous" in proc.stderr and "--force" in proc.stderr
+    forced = im.imitate(im.ImitateConfig(checkpoint=strict, demo=demos, index=0, force=True)).results[0]
+    assert forced.ambiguous and forced.executed and forced.error == pytest.approx(plain.error)
+    # over a whole store, the ambiguous ones are listed as refused, not executed, and count as failures
+    out = im.imitate(im.ImitateConfig(checkpoint=strict, demo=demos, all=True))
+    refused = [r.index for r in out.results if r.refused]
+    assert 0 in refused and all(not r.executed and not r.success for r in out.results if r.refused)
+    assert {t["object"]: t for t in out.table}["all"]["refused"] == len(refused)
+    assert any("not executed" in n and "ambiguous" in n for n in out.notes)
+
+
+def test_joint_limit_clipping_is_reported(move_run, monkeypatch):
+    from affcli import imitate as im
+    from affcli.sim.control import AgentFactory
+    from affcli.sim.world import World
+
+    torch.set_num_threads(1)
+    lower, upper, names = im.joint_limits()
+    rollouts, cfg = im.load_demos(move_run[0])
+    from affcli.data.store import DatasetStore
+
+    q = DatasetStore.open(move_run[0]).read("joints/xarm7")[0].astype(float)
+    beyond = q.copy()
+    beyond[40:52, 3] = upper[3] + 0.25  # joint4 past its upper limit in 12 samples
+    beyond[:, 7] = 1.02  # the closure a little past "closed" everywhere
+    clipped, clip = im.clip_to_limits(beyond, lower, upper, names)
+    assert (clip.samples, clip.values) == (12, 12) and clip.joints == {"joint4": pytest.approx(0.25)}
+    assert clip.closure_samples == 100 and clip.closure_excess == pytest.approx(0.02)
+    assert np.all(clipped >= lower) and np.all(clipped <= upper) and clipped[45, 3] == upper[3]
+    assert "clipped 12 arm joint values in 12 of 100 samples" in clip.describe(100) and "joint4 by up to 0.25 rad" in clip.describe(100)
+    with World() as world:  # what is executed is the clipped action
+        ex = im.run_execution(world, AgentFactory(world), rollouts[0], clipped, im.playback_duration(clipped, cfg))
+    assert ex.executed[:, 3].max() <= upper[3] + 1e-3
+
+    # through the command: with joint1 narrowed to ±0.01 rad the model's action is clipped, and said so
+    narrow_lo, narrow_hi = lower.copy(), upper.copy()
+    narrow_lo[0], narrow_hi[0] = -0.01, 0.01
+    monkeypatch.setattr(im, "joint_limits", lambda: (narrow_lo, narrow_hi, names))
+    out = im.imitate(im.ImitateConfig(checkpoint=move_run[2], demo=move_run[1], index=1))
+    r = out.results[0]
+    assert r.executed and r.clip.samples > 0 and "joint1" in r.clip.joints
+    assert any("joint1 by up to" in n for n in out.notes)
+    assert np.all(np.abs(out.generated.action[:, 0]) <= 0.01)
+
+
+def _fails_cleanly(*args):
+    proc = run_cli(*args)
+    assert proc.returncode == 2, (proc.returncode, proc.stdout, proc.stderr)
+    assert "Traceback" not in proc.stderr and proc.stderr.strip().count("\n") == 0, proc.stderr
+    assert proc.stderr.startswith("affcli: error: ")
+    return proc.stderr
+
+
+def test_bad_input_exits_2(move_run, small_insert, tmp_path):
+    import cv2
+
+    robot, demos, run = move_run
+    assert "does not exist" in _fails_cleanly("imitate", "-c", str(run), "--demo", str(tmp_path / "none.zarr"))
+    assert "out of range" in _fails_cleanly("imitate", "-c", str(run), "--demo", str(demos), "--index", "4")
+    small = tmp_path / "small.png"
+    cv2.imwrite(str(small), np.full((32, 32), 500, np.uint16))
+    np.savez(tmp_path / "final.npz", t=np.array([1.0]), y=np.array([[0.1, 0.0, 0.0]]))
+    assert "expects (64, 64)" in _fails_cleanly("imitate", "-c", str(run), "--object", str(small), "--effect", str(tmp_path / "final.npz"))
+    assert "start state" in _fails_cleanly("imitate", "-c", str(run), "--object", str(small), "--effect",
+                                           str(tmp_path / "final.npz"), "--execute")
+    # a real checkpoint of another scenario (insert: ur10 only)
+    other = tmp_path / "insert-run"
+    (tmp_path / "t.toml").write_text(TINY)
+    run_cli("train", str(small_insert), "--out", str(other), "--config", str(tmp_path / "t.toml"), "--steps", "10", "-q", check_rc=0)
+    assert "no xarm7 channel" in _fails_cleanly("imitate", "-c", str(other), "--demo", str(demos))
