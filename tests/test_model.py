@@ -217,3 +217,8 @@ def test_collect_benchmark_runs_in_its_smallest_setting():
     res = _bench("bench_collect.py", "--scenario", "insert", "-k", "1")
     assert res["raw_physics_reference"]["steps_per_rollout"] > 0 and res["raw_physics_reference"]["renders_per_rollout"] == 1
     assert res["collect_1_worker"]["rollouts"] == res["collect_2_workers"]["rollouts"] == 10
+
+
+def test_memory_benchmark_runs_in_its_smallest_setting():
+    res = _bench("bench_memory.py", "-k", "1", "--steps", "5")
+    assert all(res[c]["tree_peak_mib"] >= res[c]["largest_process_mib"] > 50 for c in ("collect", "train", "query"))
