@@ -39,7 +39,7 @@ BASELINES = tuple(b.name for b in CONCAT) + ("knn",)
 @dataclass
 class ReportPlan:
     scenario: str
-    seeds: int = 3  # training seeds of our model (0 .. seeds-1)
+    seeds: int | tuple[int, ...] = 3  # training seeds of our model: a count (0 .. seeds-1) or the seeds
     baselines: tuple[str, ...] = BASELINES  # trained once each, with seed 0
     out: Path | None = None  # default docs/results/SCENARIO
     runs: Path | None = None  # default checkpoints/report/SCENARIO
@@ -47,6 +47,7 @@ class ReportPlan:
     config: Path | None = None  # TOML [model]/[train] for every run
     steps: int | None = None  # training steps of every run (default: the config's)
     transfer_steps: int = 1500  # roll: steps of each transfer run
+    init_steps: int | None = None  # roll: steps of the transfer table's initial runs (default: steps)
     transfer: bool = True  # roll: the Table III experiment
     draws: int = 5
     seed: int = 0  # seed of the collection (when the dataset is missing)
@@ -56,8 +57,13 @@ class ReportPlan:
     def validate(self) -> ReportPlan:
         if self.scenario not in SCENARIOS:
             raise InputError(f"unknown scenario {self.scenario!r}; choose from {list(SCENARIOS)}")
-        if self.seeds < 1:
-            raise ConfigError(f"--seeds must be ≥ 1, got {self.seeds}")
+        if isinstance(self.seeds, int):
+            if self.seeds < 1:
+                raise ConfigError(f"--seeds must be ≥ 1, got {self.seeds}")
+            self.seeds = tuple(range(self.seeds))
+        self.seeds = tuple(int(k) for k in self.seeds)
+        if not self.seeds or min(self.seeds) < 0 or len(set(self.seeds)) != len(self.seeds):
+            raise ConfigError(f"--seeds must be a count or distinct seeds ≥ 0, got {self.seeds}")
         unknown = [b for b in self.baselines if b not in BASELINES]
         if unknown:
             raise ConfigError(f"unknown baseline(s) {unknown}; choose from {list(BASELINES)}")
@@ -70,11 +76,13 @@ class ReportPlan:
 def command_line(plan: ReportPlan) -> str:
     """The `affcli report` command that makes this plan (options at their defaults left out)."""
     default = ReportPlan(plan.scenario).validate()
-    parts = ["affcli report", plan.scenario, f"--seeds {plan.seeds}"]
+    seeds = str(len(plan.seeds)) if plan.seeds == tuple(range(len(plan.seeds))) else ",".join(map(str, plan.seeds))
+    parts = ["affcli report", plan.scenario, f"--seeds {seeds}"]
     if plan.baselines != default.baselines:
         parts.append("--baselines " + (",".join(plan.baselines) or "none"))
     for flag, value in (("--steps", plan.steps), ("--config", plan.config), ("--draws", plan.draws if plan.draws != default.draws else None),
-                        ("--transfer-steps", plan.transfer_steps if plan.transfer_steps != default.transfer_steps else None)):
+                        ("--transfer-steps", plan.transfer_steps if plan.transfer_steps != default.transfer_steps else None),
+                        ("--init-steps", plan.init_steps)):
         if value is not None:
             parts.append(f"{flag} {value}")
     if not plan.transfer and plan.scenario == "roll":
@@ -102,12 +110,12 @@ def ensure_dataset(plan: ReportPlan) -> Path:
 
 
 def ensure_run(plan: ReportPlan, name: str, kind: str = "blended-cnmp", seed: int = 0,
-               baseline: BaselineConfig | None = None, objects: list[str] | None = None) -> Path:
+               baseline: BaselineConfig | None = None, objects: list[str] | None = None, steps: int | None = None) -> Path:
     """Train (or resume, or just find) one run; returns its final checkpoint."""
     mcfg, tcfg = load_config_file(plan.config)
     tcfg.seed = seed
-    if plan.steps is not None:
-        tcfg.steps = plan.steps
+    if (steps or plan.steps) is not None:
+        tcfg.steps = steps or plan.steps
     if plan.threads:
         tcfg.threads = plan.threads
     out = plan.runs / name
@@ -285,7 +293,7 @@ def transfer_experiment(plan: ReportPlan, main_run: Path) -> list[dict]:
         if chosen == trained:
             before = main_run  # the main run trains on exactly these objects
         else:
-            before = ensure_run(plan, "init-" + "-".join(initial), objects=list(initial))
+            before = ensure_run(plan, "init-" + "-".join(initial), objects=list(initial), steps=plan.init_steps)
         demo_store = plan.dataset.parent / f"{plan.dataset.name.removesuffix('.zarr')}-demo-{demo}-{DEMO_AGENT}-{DEMO_DIRECTION}.zarr"
         try:
             ready = DatasetStore.open(demo_store).complete
@@ -347,7 +355,7 @@ def build_report(plan: ReportPlan) -> Path:
     from affcli.data.tuples import load_rollouts
 
     dataset = ensure_dataset(plan)
-    ours_ckpts = [ensure_run(plan, f"blended-s{k}", seed=k) for k in range(plan.seeds)]
+    ours_ckpts = [ensure_run(plan, f"blended-s{k}", seed=k) for k in plan.seeds]
     base_ckpts = {}
     for name in plan.baselines:
         if name == "knn":
@@ -385,7 +393,7 @@ def build_report(plan: ReportPlan) -> Path:
           "the whole given trajectory. Errors are RMS over the time grid: image in normalised depth (the paper: pixels "
           "of its own normalisation, so only the pattern compares), effect in "
           f"{units.get('effect')}, joints in rad.", ""]
-    md += [f"## Our model, per input configuration (mean ± std over {plan.seeds} seeds)", ""]
+    md += [f"## Our model, per input configuration (mean ± std over {len(plan.seeds)} seeds: {', '.join(map(str, plan.seeds))})", ""]
     paper_groups = paper.BY_GROUP.get(plan.scenario, {})
     for g, table in ours.items():
         title = "all held-out tuples" if g == "all" else g.replace("outcome=", "held-out tuples with outcome ")
@@ -396,7 +404,7 @@ def build_report(plan: ReportPlan) -> Path:
     if comparisons:
         md += ["## Against the baselines", "",
                "Generation error: per channel, the mean RMS over the input configurations that do not give that "
-               f"channel (held-out tuples; ours: mean ± std over {plan.seeds} seeds, baselines: seed 0). Every model "
+               f"channel (held-out tuples; ours: mean ± std over {len(plan.seeds)} seeds, baselines: seed 0). Every model "
                "gets the same observations of the given trajectories; each run's full tables are in `runs/`.", ""]
         for obs, gen in comparisons.items():
             md += [f"### {obs} observation points per given trajectory" if obs < T else "### Whole given trajectories", ""]
@@ -459,7 +467,7 @@ def build_report(plan: ReportPlan) -> Path:
         md += [f"- {'✓' if ok else '✗'} {text}: {numbers}" for text, ok, numbers in found] + [""]
     md += figures
     atomic_write_text(out / "report.md", "\n".join(md))
-    data = {"scenario": plan.scenario, "seeds": plan.seeds, "ours": ours, "generation_by_obs": comparisons,
+    data = {"scenario": plan.scenario, "seeds": list(plan.seeds), "ours": ours, "generation_by_obs": comparisons,
             "claims": [list(c) for c in found], **extra}
     atomic_write_text(out / "report.json", json.dumps(data, indent=1, default=float))
     return out / "report.md"

@@ -35,7 +35,7 @@ def insert_report(small_insert, tiny_cfg, tmp_path_factory):
 def test_report_has_every_table_and_figure(insert_report):
     out = insert_report / "out"
     md = (out / "report.md").read_text()
-    for section in ("## Our model, per input configuration (mean ± std over 2 seeds)", "The paper's table for this case:",
+    for section in ("## Our model, per input configuration (mean ± std over 2 seeds: 0, 1)", "The paper's table for this case:",
                     "## Against the baselines", "### 5 observation points per given trajectory", "### Whole given trajectories",
                     "The paper's Table IV", "## The paper's qualitative claims", "![latent PCA](img/latent-pca.png)"):
         assert section in md, section

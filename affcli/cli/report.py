@@ -14,7 +14,7 @@ HELP = ("Reproduce the paper's tables and figures for a scenario: trains our mod
 
 def report(
     scenario: str = typer.Argument(..., help="insert, grasp, roll or move."),
-    seeds: int = typer.Option(3, "--seeds", min=1, help="Training seeds of our model."),
+    seeds: str = typer.Option("3", "--seeds", help="Training seeds of our model: a count N (seeds 0..N-1) or a list, e.g. 0,2."),
     baselines: str = typer.Option("all", "--baselines", help="Comma-separated baselines to train and compare (concat-nll-notime, concat-mse-notime, concat-nll-time, concat-mse-time, knn), all, or none."),
     out: Optional[Path] = typer.Option(None, "--out", "-o", help="Report folder (default docs/results/SCENARIO)."),
     runs: Optional[Path] = typer.Option(None, "--runs", help="Folder of the report's training runs (default checkpoints/report/SCENARIO)."),
@@ -22,16 +22,23 @@ def report(
     config: Optional[Path] = typer.Option(None, "--config", help="TOML with [model] and [train] tables for every run."),
     steps: Optional[int] = typer.Option(None, "--steps", min=1, help="Training steps of every run (default: the config's)."),
     transfer_steps: int = typer.Option(1500, "--transfer-steps", min=1, help="roll: steps of each transfer run."),
+    init_steps: Optional[int] = typer.Option(None, "--init-steps", min=1, help="roll: steps of the transfer table's initial runs (default: --steps)."),
     no_transfer: bool = typer.Option(False, "--no-transfer", help="roll: skip the transfer table (Table III)."),
     draws: int = typer.Option(5, "--draws", min=1, help="Evaluation draws per run."),
     seed: int = typer.Option(0, "--seed", help="Seed of the collection when the dataset is missing (training seeds are 0..seeds-1)."),
     rollouts_per_object: Optional[int] = typer.Option(None, "--rollouts-per-object", min=1, help="Collection size when the dataset is missing (small runs)."),
     threads: int = typer.Option(0, "--threads", min=0, help="torch threads per run (0 = default)."),
 ) -> None:
+    from affcli.errors import ConfigError
     from affcli.report import BASELINES, ReportPlan, build_report
 
+    try:
+        seed_list = tuple(int(x) for x in seeds.split(",")) if "," in seeds else int(seeds)
+    except ValueError:
+        raise ConfigError(f"--seeds expects a count or a comma-separated list of seeds, got {seeds!r}") from None
+
     chosen = BASELINES if baselines == "all" else () if baselines == "none" else tuple(b.strip() for b in baselines.split(",") if b.strip())
-    plan = ReportPlan(scenario, seeds, chosen, out, runs, dataset, config, steps, transfer_steps, not no_transfer,
-                      draws, seed, rollouts_per_object, threads)
+    plan = ReportPlan(scenario, seed_list, chosen, out, runs, dataset, config, steps, transfer_steps, init_steps,
+                      not no_transfer, draws, seed, rollouts_per_object, threads)
     path = build_report(plan)
     print(f"report {path}")
