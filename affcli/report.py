@@ -48,6 +48,7 @@ class ReportPlan:
     steps: int | None = None  # training steps of every run (default: the config's)
     transfer_steps: int = 1500  # roll: steps of each transfer run
     init_steps: int | None = None  # roll: steps of the transfer table's initial runs (default: steps)
+    baseline_steps: int | None = None  # steps of the concatenation baselines (default: steps)
     transfer: bool = True  # roll: the Table III experiment
     draws: int = 5
     seed: int = 0  # seed of the collection (when the dataset is missing)
@@ -82,7 +83,7 @@ def command_line(plan: ReportPlan) -> str:
         parts.append("--baselines " + (",".join(plan.baselines) or "none"))
     for flag, value in (("--steps", plan.steps), ("--config", plan.config), ("--draws", plan.draws if plan.draws != default.draws else None),
                         ("--transfer-steps", plan.transfer_steps if plan.transfer_steps != default.transfer_steps else None),
-                        ("--init-steps", plan.init_steps)):
+                        ("--init-steps", plan.init_steps), ("--baseline-steps", plan.baseline_steps)):
         if value is not None:
             parts.append(f"{flag} {value}")
     if not plan.transfer and plan.scenario == "roll":
@@ -362,7 +363,7 @@ def build_report(plan: ReportPlan) -> Path:
             base_ckpts[name] = ensure_run(plan, "knn", kind="knn")
         else:
             b = next(c for c in CONCAT if c.name == name)
-            base_ckpts[name] = ensure_run(plan, name, kind="baseline-concat", baseline=b)
+            base_ckpts[name] = ensure_run(plan, name, kind="baseline-concat", baseline=b, steps=plan.baseline_steps)
     _say(plan, "evaluating")
     ours_res = [cached_eval(plan, c) for c in ours_ckpts]
     ours = aggregate(ours_res)

@@ -23,6 +23,7 @@ def report(
     steps: Optional[int] = typer.Option(None, "--steps", min=1, help="Training steps of every run (default: the config's)."),
     transfer_steps: int = typer.Option(1500, "--transfer-steps", min=1, help="roll: steps of each transfer run."),
     init_steps: Optional[int] = typer.Option(None, "--init-steps", min=1, help="roll: steps of the transfer table's initial runs (default: --steps)."),
+    baseline_steps: Optional[int] = typer.Option(None, "--baseline-steps", min=1, help="Steps of the concatenation baselines (default: --steps)."),
     no_transfer: bool = typer.Option(False, "--no-transfer", help="roll: skip the transfer table (Table III)."),
     draws: int = typer.Option(5, "--draws", min=1, help="Evaluation draws per run."),
     seed: int = typer.Option(0, "--seed", help="Seed of the collection when the dataset is missing (training seeds are 0..seeds-1)."),
@@ -38,7 +39,8 @@ def report(
         raise ConfigError(f"--seeds expects a count or a comma-separated list of seeds, got {seeds!r}") from None
 
     chosen = BASELINES if baselines == "all" else () if baselines == "none" else tuple(b.strip() for b in baselines.split(",") if b.strip())
-    plan = ReportPlan(scenario, seed_list, chosen, out, runs, dataset, config, steps, transfer_steps, init_steps,
-                      not no_transfer, draws, seed, rollouts_per_object, threads)
+    plan = ReportPlan(scenario, seeds=seed_list, baselines=chosen, out=out, runs=runs, dataset=dataset, config=config,
+                      steps=steps, transfer_steps=transfer_steps, init_steps=init_steps, baseline_steps=baseline_steps,
+                      transfer=not no_transfer, draws=draws, seed=seed, rollouts_per_object=rollouts_per_object, threads=threads)
     path = build_report(plan)
     print(f"report {path}")
