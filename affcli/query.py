@@ -28,7 +28,6 @@ from affcli.io import as_observation, atomic_write_text, check_finite, write_ima
 from affcli.model.cnmp import BlendedCNMP
 from affcli.model.config import Channels, ModelConfig, from_dict
 
-DEFAULT_T = 100
 
 
 @dataclass
@@ -144,14 +143,16 @@ class Predictor:
         return w / w.sum()
 
     # -- prediction -----------------------------------------------------------------------------------
-    def predict(self, given: dict, want=None, weights: dict | None = None, T: int = DEFAULT_T) -> Prediction:
+    def predict(self, given: dict, want=None, weights: dict | None = None, T: int | None = None) -> Prediction:
         return self.predict_many([given], want, weights, T)[0]
 
     @torch.inference_mode()
-    def predict_many(self, givens: list[dict], want=None, weights: dict | None = None, T: int = DEFAULT_T) -> list[Prediction]:
-        """Many queries in one batched forward pass (they may give different channels)."""
+    def predict_many(self, givens: list[dict], want=None, weights: dict | None = None, T: int | None = None) -> list[Prediction]:
+        """Many queries in one batched forward pass (they may give different channels). T: time
+        points of the generated trajectories (default: the dataset's own grid)."""
         if not givens:
             return []
+        T = self.channels.T if T is None else T
         if int(T) < 1:
             raise InputError(f"T must be ≥ 1, got {T}")
         want = self._want(want)

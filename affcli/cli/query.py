@@ -34,7 +34,7 @@ def query(
     out: Optional[Path] = typer.Option(None, "--out", "-o", help="Folder for NAME.npy, NAME_std.npy, object.png and query.json."),
     as_json: bool = typer.Option(False, "--json", help="Print the query summary as JSON on stdout."),
     weights: Optional[str] = typer.Option(None, "--weights", help="Blending weights of the given channels, e.g. object=0.5,effect=0.5."),
-    T: int = typer.Option(100, "--T", min=1, help="Time points of generated trajectories."),
+    T: Optional[int] = typer.Option(None, "--T", min=1, help="Time points of generated trajectories (default: the dataset's own, 100)."),
 ) -> None:
     import json
     import sys
