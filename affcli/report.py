@@ -15,6 +15,7 @@ command after a kill continues where it stopped and an unchanged report is rebui
 from __future__ import annotations
 
 import json
+import os
 import platform
 import sys
 from dataclasses import dataclass
@@ -156,7 +157,9 @@ def aggregate(results: list[dict]) -> dict:
             out[g][cfg] = {}
             for ch, v in row.items():
                 vals = [r["groups"][g][cfg][ch]["mean"] for r in results]
-                out[g][cfg][ch] = {"mean": float(np.mean(vals)), "std": float(np.std(vals)), "n": v["n"], "seeds": len(vals)}
+                out[g][cfg][ch] = {"mean": float(np.mean(vals)), "n": v["n"], "seeds": len(vals)}
+                if len(vals) > 1:  # a spread over seeds needs more than one
+                    out[g][cfg][ch]["std"] = float(np.std(vals))
     return out
 
 
@@ -373,7 +376,8 @@ def build_report(plan: ReportPlan) -> Path:
     comparisons = {}  # observation count -> model -> channel -> {mean[, std]}
     for obs in ((EVAL_OBS, T) if base_ckpts else ()):
         per_seed = [generation_errors(cached_eval(plan, c, obs)["groups"]["all"]) for c in ours_ckpts]
-        gen = {"blended-cnmp": {c: {"mean": float(np.mean([p[c] for p in per_seed])), "std": float(np.std([p[c] for p in per_seed]))}
+        gen = {"blended-cnmp": {c: {"mean": float(np.mean([p[c] for p in per_seed])),
+                                    **({"std": float(np.std([p[c] for p in per_seed]))} if len(per_seed) > 1 else {})}
                                 for c in channels if all(c in p for p in per_seed)}}
         for n, c in base_ckpts.items():
             gen[n] = {ch: {"mean": v} for ch, v in generation_errors(cached_eval(plan, c, obs)["groups"]["all"]).items()}
@@ -384,17 +388,19 @@ def build_report(plan: ReportPlan) -> Path:
     ro = load_rollouts(dataset)
     objects = ro.manifest["objects"]
     md = [f"# {plan.scenario}: affcli against the paper", "",
-          f"Regenerate with `{command_line(plan)}` (resumable; runs in `{plan.runs}`). Machine: {platform.machine()}, {torch.get_num_threads()} torch threads, "
+          f"Regenerate with `{command_line(plan)}` (resumable; runs in `{plan.runs}`). Machine: {platform.machine()}, {os.cpu_count()} cores, "
           f"torch {torch.__version__}.", "",
           f"Dataset `{dataset}`: {ro.n} rollouts; training objects "
           + ", ".join(o["name"] for o in objects if o.get("split", "train") == "train") + "; held out: "
           + (", ".join(o["name"] for o in objects if o.get("split", "train") != "train") or "per-row split (move: every 5th target)")
           + f". Evaluation: {meta['n_tuples']} held-out tuples, {plan.draws} draws per run (other rollouts of each "
-          "tuple, other observation times); our model gets 5 observation points per given trajectory, the baselines "
-          "the whole given trajectory. Errors are RMS over the time grid: image in normalised depth (the paper: pixels "
+          f"tuple, other observation times), {EVAL_OBS} observation points per given trajectory for every model (the "
+          "baseline comparison also with whole trajectories). Errors are RMS over the time grid: image in normalised depth (the paper: pixels "
           "of its own normalisation, so only the pattern compares), effect in "
           f"{units.get('effect')}, joints in rad.", ""]
-    md += [f"## Our model, per input configuration (mean ± std over {len(plan.seeds)} seeds: {', '.join(map(str, plan.seeds))})", ""]
+    over = (f"mean ± std over {len(plan.seeds)} seeds: {', '.join(map(str, plan.seeds))}" if len(plan.seeds) > 1
+            else f"one seed: {plan.seeds[0]}")
+    md += [f"## Our model, per input configuration ({over})", ""]
     paper_groups = paper.BY_GROUP.get(plan.scenario, {})
     for g, table in ours.items():
         title = "all held-out tuples" if g == "all" else g.replace("outcome=", "held-out tuples with outcome ")
@@ -405,7 +411,7 @@ def build_report(plan: ReportPlan) -> Path:
     if comparisons:
         md += ["## Against the baselines", "",
                "Generation error: per channel, the mean RMS over the input configurations that do not give that "
-               f"channel (held-out tuples; ours: mean ± std over {len(plan.seeds)} seeds, baselines: seed 0). Every model "
+               f"channel (held-out tuples; ours: {over}; baselines: seed 0). Every model "
                "gets the same observations of the given trajectories; each run's full tables are in `runs/`.", ""]
         for obs, gen in comparisons.items():
             md += [f"### {obs} observation points per given trajectory" if obs < T else "### Whole given trajectories", ""]
@@ -430,6 +436,9 @@ def build_report(plan: ReportPlan) -> Path:
                     f"to one's own centroid): {sep[0]:.2f} at step {pca['steps'][0]}, {max(sep):.2f} at its highest "
                     f"(step {pca['steps'][int(np.argmax(sep))]}), {sep[-1]:.2f} at step {pca['steps'][-1]}.", "",
                     "![latent PCA](img/latent-pca.png)", ""]
+    if plan.scenario == "move":
+        figures += ["Effect-based imitation (the paper's §IV-D), executed and scored in simulation with `affcli imitate`, "
+                    "is reported in [../move.md](../move.md).", ""]
     if plan.scenario == "roll":
         fov = ro.manifest["config"]["camera"]["fov_deg"]
         curv, examples = curvature_by_outcome(prepare(ours_ckpts[0], "train"), fov)
