@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -25,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from affcli.errors import InputError
+from affcli.io import atomic_write_text
 
 AGENT = "xarm7"
 ROLLED = 0.03  # m of travel after the last hand contact that counts as rolled (as in `roll`)
@@ -550,8 +550,8 @@ def write_outputs(out: Path, outcome: Outcome, ic: ImitateConfig) -> list[Path]:
                 f"wall time {outcome.wall_s:.0f} s\n\n{table_markdown(outcome.table, ic.threshold)}\n\n"
                 + "".join(f"- {n}\n" for n in outcome.notes)
                 + f"\n## Per demo\n\n{rows_markdown(outcome.results)}\n")
-        written.append(_write_text(out / "imitation.md", text))
-    written.append(_write_text(out / "imitation.json", json.dumps({**outcome.to_json(), "files": [str(p) for p in written]}, indent=1)))
+        written.append(atomic_write_text(out / "imitation.md", text))
+    written.append(atomic_write_text(out / "imitation.json", json.dumps({**outcome.to_json(), "files": [str(p) for p in written]}, indent=1)))
     return written
 
 
@@ -567,17 +567,10 @@ def export_csv(path: Path, action: np.ndarray, duration: float, rate: float) -> 
     joints = q.shape[1]
     lines = ["t," + ",".join(f"j{j + 1}" for j in range(joints))]
     lines += [f"{tk:.6f}," + ",".join(f"{v:.6f}" for v in row) for tk, row in zip(t, q)]
-    return _write_text(path, "\n".join(lines) + "\n")
+    return atomic_write_text(path, "\n".join(lines) + "\n")
 
 
 def peak_speed(action: np.ndarray, duration: float) -> float:
     """Largest arm joint speed (rad/s) of the action played over `duration` s."""
     dt = duration / max(len(action) - 1, 1)
     return float(np.abs(np.diff(action[:, :-1], axis=0)).max(initial=0.0) / dt)
-
-
-def _write_text(path: Path, text: str) -> Path:
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-    return path

@@ -127,11 +127,12 @@ def write_npy(path: Path, array: np.ndarray) -> None:
     os.replace(tmp, path)
 
 
-def atomic_write_text(path: Path, text: str) -> None:
-    """Write a text file whole or not at all (a temporary file, then a rename)."""
+def atomic_write_text(path: Path, text: str) -> Path:
+    """Write a text file whole or not at all (a temporary file, then a rename); returns path."""
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     tmp.write_text(text)
     os.replace(tmp, path)
+    return path
 
 
 def atomic_savefig(fig, path: Path, **kwargs) -> None:

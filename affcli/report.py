@@ -97,15 +97,32 @@ def _say(plan: ReportPlan, text: str) -> None:
 
 
 # -- the runs ----------------------------------------------------------------------------------------
-def ensure_dataset(plan: ReportPlan) -> Path:
-    from affcli.collect import CollectConfig, collect
+def _store_complete(path: Path) -> bool:
+    """A finished dataset store; a missing or unfinished one is collected (a partial store resumes)."""
     from affcli.data.store import DatasetStore
 
     try:
-        if DatasetStore.open(plan.dataset).complete:
-            return plan.dataset
-    except Exception:  # missing or unfinished: collect (a partial store resumes)
-        pass
+        return DatasetStore.open(path).complete
+    except Exception:
+        return False
+
+
+def _finished(run_dir: Path, steps: int | None = None) -> Path | None:
+    """The final checkpoint of a run that reached `steps` (default: its own configured steps); an
+    index (knn) is finished once saved. None when the run is missing or unfinished."""
+    try:
+        ck = checkpoint.load(run_dir)
+    except InputError:
+        return None
+    target = ck.meta["train"]["steps"] if steps is None else steps
+    return ck.path if ck.step >= target or ck.meta.get("model_kind") == "knn" else None
+
+
+def ensure_dataset(plan: ReportPlan) -> Path:
+    from affcli.collect import CollectConfig, collect
+
+    if _store_complete(plan.dataset):
+        return plan.dataset
     _say(plan, f"collecting {plan.dataset}")
     collect(CollectConfig(plan.scenario, plan.dataset, plan.seed, rollouts_per_object=plan.rollouts_per_object), progress=False)
     return plan.dataset
@@ -121,12 +138,9 @@ def ensure_run(plan: ReportPlan, name: str, kind: str = "blended-cnmp", seed: in
     if plan.threads:
         tcfg.threads = plan.threads
     out = plan.runs / name
-    try:
-        ck = checkpoint.load(out)
-        if ck.step >= ck.meta["train"]["steps"] or ck.meta.get("model_kind") == "knn":  # an index is done once saved
-            return ck.path
-    except InputError:
-        pass
+    done = _finished(out)
+    if done is not None:
+        return done
     _say(plan, f"training {out}")
     return train(TrainRun(plan.dataset, out, mcfg, tcfg, resume=True, kind=kind,
                           baseline=baseline or BaselineConfig(), objects=objects), progress=False)
@@ -279,16 +293,14 @@ def plot_curvature(stats: dict, examples: dict, path: Path) -> Path:
     return path
 
 
-def transfer_experiment(plan: ReportPlan, main_run: Path) -> list[dict]:
-    """The six settings of Table III (roll); runs and demo stores are made when missing."""
+def transfer_experiment(plan: ReportPlan, main_run: Path, ro) -> list[dict]:
+    """The six settings of Table III (roll) on the rollouts `ro` of plan.dataset; runs and demo
+    stores are made when missing."""
     from affcli.analysis.transfer_table import DEMO_AGENT, DEMO_DIRECTION, Setting, evaluate_setting
     from affcli.collect import CollectConfig, collect
-    from affcli.transfer import TransferRun, transfer
-    from affcli.data.store import DatasetStore
     from affcli.data.tuples import select_objects
-    from affcli.data.tuples import load_rollouts
+    from affcli.transfer import TransferRun, transfer
 
-    ro = load_rollouts(plan.dataset)
     trained = {o["name"] for o in ro.manifest["objects"] if o.get("split", "train") == "train"}
     rows = []
     for (initial, demo, result), label in zip(paper.TRANSFER, paper.TRANSFER_LABELS):
@@ -299,25 +311,16 @@ def transfer_experiment(plan: ReportPlan, main_run: Path) -> list[dict]:
         else:
             before = ensure_run(plan, "init-" + "-".join(initial), objects=list(initial), steps=plan.init_steps)
         demo_store = plan.dataset.parent / f"{plan.dataset.name.removesuffix('.zarr')}-demo-{demo}-{DEMO_AGENT}-{DEMO_DIRECTION}.zarr"
-        try:
-            ready = DatasetStore.open(demo_store).complete
-        except Exception:
-            ready = False
-        if not ready:
+        if not _store_complete(demo_store):
             _say(plan, f"collecting {demo_store}")
             collect(CollectConfig("roll", demo_store, plan.seed, objects=[demo], agents=[DEMO_AGENT],
                                   rollouts_per_object=plan.rollouts_per_object, overrides={"directions": [DEMO_DIRECTION]}), progress=False)
         out = plan.runs / f"{before.parent.name}-then-{demo}"
-        try:
-            ck = checkpoint.load(out)
-            done = ck.step >= plan.transfer_steps
-        except InputError:
-            done = False
-        after = checkpoint.resolve(out) if done else None
+        after = _finished(out, plan.transfer_steps)
         if after is None:
             _say(plan, f"transfer {out}")
             after = transfer(TransferRun(before, demo_store, steps=plan.transfer_steps, out=out, resume=True), progress=False)
-        rows.append(evaluate_setting(before, after, plan.dataset, setting))
+        rows.append(evaluate_setting(before, after, ro, setting))
     return rows
 
 
@@ -466,7 +469,7 @@ def build_report(plan: ReportPlan) -> Path:
         figures += [f"| {r['given']} | {fmt(r['std_rad'])} | {fmt(r['std_normalised'])} | {r['flagged']:.0%} | {r['n']} |" for r in amb]
         figures.append("")
         if plan.transfer:
-            rows = transfer_experiment(plan, ours_ckpts[0])
+            rows = transfer_experiment(plan, ours_ckpts[0], ro)
             extra["transfer"] = rows
             figures += transfer_md(rows)
             agree = sum(r[q]["pass"] == r["paper"][i] for r in rows for i, q in enumerate(("robot_to_robot", "direction")))

@@ -72,11 +72,15 @@ def grid_values(batch: Batch, name: str, T: int) -> np.ndarray:
     return out
 
 
+def take_steps(grid: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+    """Values on the grid (B, T, d) at step indices idx (B, K) -> (B, K, d)."""
+    return torch.gather(grid, 1, idx.unsqueeze(-1).expand(-1, -1, grid.shape[-1]))
+
+
 def at_targets(grid_pred: torch.Tensor, tgt_t: torch.Tensor) -> torch.Tensor:
     """Pick grid predictions (B, T, d) at target times tgt_t (B, K, 1) -> (B, K, d)."""
     T = grid_pred.shape[1]
-    idx = (tgt_t[..., 0] * (T - 1)).round().long().clamp(0, T - 1)  # (B, K)
-    return torch.gather(grid_pred, 1, idx.unsqueeze(-1).expand(-1, -1, grid_pred.shape[-1]))
+    return take_steps(grid_pred, (tgt_t[..., 0] * (T - 1)).round().long().clamp(0, T - 1))
 
 
 class ConcatBaseline(nn.Module):
@@ -141,8 +145,7 @@ class ConcatBaseline(nn.Module):
         T = self.channels.T
         step = (batch.tgt_t["effect"][..., 0] * (T - 1)).round().long()  # (B, K)
         nxt = (step + 1).clamp(max=T - 1)
-        pick = lambda g, i: torch.gather(g, 1, i.unsqueeze(-1).expand(-1, -1, g.shape[-1]))  # noqa: E731
-        values = {n: pick(g, step) for n, g in grids.items()}
+        values = {n: take_steps(g, step) for n, g in grids.items()}
         image, traj = self._forward(batch.image, values, step.unsqueeze(-1).float() / (T - 1), batch.given)
         has_next = (step < T - 1).float().unsqueeze(-1)  # the last step has no next one
         B = batch.image.shape[0]
@@ -153,7 +156,7 @@ class ConcatBaseline(nn.Module):
                 loss = self._point_loss(batch.image, *image)
             else:
                 (m_now, s_now), (m_next, s_next) = traj[name]
-                y_next = pick(grids[name], nxt)
+                y_next = take_steps(grids[name], nxt)
                 # at the last step the next-step term compares the prediction with itself: no gradient
                 m_next = has_next * m_next + (1 - has_next) * y_next
                 loss = 0.5 * (self._point_loss(values[name], m_now, s_now) + self._point_loss(y_next, m_next, s_next))
