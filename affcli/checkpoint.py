@@ -31,6 +31,12 @@ KEEP = 2  # checkpoint folders kept per run (the newest ones)
 LATEST = "latest"
 
 
+# The meta.json entries every reader relies on, with their JSON types (a malformed one is refused at load).
+META_TYPES = {"model_kind": str, "step": int, "scenario": str, "model": dict, "train": dict, "channels": dict,
+              "norm": dict, "dataset": dict, "sources": list, "eval_sets": dict}
+_JSON_NAMES = {str: "string", int: "integer", dict: "object", list: "array"}
+
+
 @dataclass
 class Checkpoint:
     path: Path  # the checkpoint folder
@@ -57,13 +63,17 @@ def save(run_dir: Path, meta: dict, model: torch.nn.Module, optimizer: torch.opt
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir()
     meta = {"format": FORMAT, "format_version": FORMAT_VERSION, "saved": time.strftime("%Y-%m-%dT%H:%M:%S"), **meta}
-    save_file({k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}, str(tmp / "model.safetensors"))
-    if optimizer is not None:
-        tensors, structure = _flatten_optim(optimizer.state_dict())
-        save_file(tensors, str(tmp / "optim.safetensors"))
-        meta["optim_structure"] = structure
-    _write_json(tmp / "meta.json", meta)
-    _fsync_dir(tmp)
+    try:
+        save_file({k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}, str(tmp / "model.safetensors"))
+        if optimizer is not None:
+            tensors, structure = _flatten_optim(optimizer.state_dict())
+            save_file(tensors, str(tmp / "optim.safetensors"))
+            meta["optim_structure"] = structure
+        _write_json(tmp / "meta.json", meta)
+        _fsync_dir(tmp)
+    except BaseException:  # disk full, Ctrl-C: no half-written folder is left behind; the last checkpoint stands
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
     final = run_dir / name
     if final.exists():  # a resumed run reached the same step again: replace it as a whole
         shutil.rmtree(final)
@@ -122,6 +132,11 @@ def load(path: Path, with_optim: bool = False) -> Checkpoint:
         raise InputError(f"checkpoint {folder}: meta.json is not an affcli checkpoint")
     if meta.get("format_version") != FORMAT_VERSION:
         raise InputError(f"checkpoint {folder}: format version {meta.get('format_version')} is not {FORMAT_VERSION}")
+    for key, kind in META_TYPES.items():
+        value = meta.get(key)
+        if not isinstance(value, kind) or (kind is int and (isinstance(value, bool) or value < 0)):
+            raise InputError(f"checkpoint {folder}: meta.json {key} is {value!r}, expected "
+                             + ("a non-negative integer" if kind is int else f"a JSON {_JSON_NAMES[kind]}"))
     try:
         weights = load_file(str(folder / "model.safetensors"))
         optim = None
@@ -167,11 +182,15 @@ def _write_json(path: Path, obj) -> None:
 
 def _write_text(path: Path, text: str) -> None:
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    with open(tmp, "w") as f:
-        f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "w") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 def _fsync_dir(folder: Path) -> None:

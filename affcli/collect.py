@@ -10,12 +10,14 @@ from __future__ import annotations
 import functools
 import multiprocessing as mp
 import os
+import signal
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from affcli.errors import ConfigError, InputError
+from affcli.lock import writer_lock
 from affcli.sim import scenarios
 from affcli.sim.scenarios.common import agent_table, check_common, item_seed, resample
 
@@ -113,10 +115,14 @@ def layout(name: str, cfg: dict, seed: int):
 _W: dict = {}
 
 
-def _worker_init(name: str, cfg: dict) -> None:
+def _worker_init(name: str, cfg: dict, pool_worker: bool = False) -> None:
     from affcli.sim.control import AgentFactory
     from affcli.sim.world import World
 
+    if pool_worker:
+        # Ctrl-C reaches the whole process group: the main process alone handles it (it commits
+        # the finished rollouts, stops the pool and exits 130); a worker would print a traceback
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
     _W["world"] = World()
     _W["agents"] = AgentFactory(_W["world"])
     _W["mod"] = scenarios.module(name)
@@ -169,14 +175,15 @@ def collect(cc: CollectConfig, progress: bool = True):
     manifest, arrays, items = layout(cc.scenario, cfg, cc.seed)
     # demonstrations (move --demos) default to their own store, never over the robot rollouts
     out = Path(cc.out) if cc.out is not None else default_out(cc.scenario + ("-demos" if cfg.get("demos") else ""))
-    store = DatasetStore.open_or_resume(out, manifest, arrays, len(items), overwrite=cc.overwrite)
-    start = store.committed
-    jobs = [(i, items[i], item_seed(cc.seed, i)) for i in range(start, len(items))]
-    workers = max(1, min(cc.workers or os.cpu_count() or 1, len(jobs) or 1))
-    if jobs:
-        _run_jobs(store, cc.scenario, cfg, jobs, workers, progress, start, len(items))
-    if not store.complete:
-        store.finalize()
+    with writer_lock(out, "the collection"):  # one writer per store (affcli/lock.py)
+        store = DatasetStore.open_or_resume(out, manifest, arrays, len(items), overwrite=cc.overwrite)
+        start = store.committed
+        jobs = [(i, items[i], item_seed(cc.seed, i)) for i in range(start, len(items))]
+        workers = max(1, min(cc.workers or os.cpu_count() or 1, len(jobs) or 1))
+        if jobs:
+            _run_jobs(store, cc.scenario, cfg, jobs, workers, progress, start, len(items))
+        if not store.complete:
+            store.finalize()
     return store
 
 
@@ -202,7 +209,7 @@ def _run_jobs(store, name, cfg, jobs, workers, progress, start, total) -> None:
                 _worker_init(name, cfg)
                 results = map(_worker_run, jobs)
             else:
-                pool = mp.get_context("spawn").Pool(workers, initializer=_worker_init, initargs=(name, cfg))
+                pool = mp.get_context("spawn").Pool(workers, initializer=_worker_init, initargs=(name, cfg, True))
                 results = pool.imap(_worker_run, jobs, chunksize=1)  # results arrive in plan order
             for k, row in enumerate(results, 1):
                 buffer.append(row)
@@ -211,6 +218,9 @@ def _run_jobs(store, name, cfg, jobs, workers, progress, start, total) -> None:
                 elapsed = bar.tasks[0].elapsed or 1e-9
                 bar.update(task, advance=1, rate=f"{k / elapsed:.2f}")
             flush()
+        except KeyboardInterrupt:
+            flush()  # keep the rollouts that finished before the interrupt; resume starts after them
+            raise
         finally:
             if pool is not None:
                 pool.terminate()

@@ -27,7 +27,7 @@ import torch
 
 from affcli import checkpoint
 from affcli.errors import InputError
-from affcli.io import atomic_write_text
+from affcli.io import atomic_write_text, output_dir
 from affcli.model.kinds import label
 from affcli.train import EVAL_OBS, Evaluator, Session, build_session, predict_batch, rms_errors, source_tuples
 
@@ -87,6 +87,8 @@ def generation_errors(table: dict) -> dict[str, float]:
 def _eval_set(s: Session, split: str, dataset: Path | None, seed: int | None) -> tuple[Evaluator, str]:
     """The evaluator and set name to use: the run's own split, or a split of another dataset; the
     draws are seeded by `seed` (None: the run's own seed, the draws of its training log)."""
+    if split not in ("train", "test", "all", *s.evaluator.names):
+        raise InputError(f"--split must be train, test or all (with --dataset), got {split!r}")
     if dataset is None:
         if split not in s.evaluator.names:
             raise InputError(f"the checkpoint has no {split!r} evaluation set (it has {s.evaluator.names}); "
@@ -211,7 +213,7 @@ def result_csv(res: EvalResult) -> str:
 
 
 def write_result(res: EvalResult, out: Path) -> list[Path]:
-    out.mkdir(parents=True, exist_ok=True)
+    output_dir(out)
     files = {"table.md": result_markdown(res), "table.json": json.dumps(res.to_json(), indent=1), "table.csv": result_csv(res)}
     for name, text in files.items():
         atomic_write_text(out / name, text)
@@ -224,6 +226,7 @@ def run_eval(path: Path, out: Path, split: str = "test", dataset: Path | None = 
     plot_given; default: the object alone, and every channel) in `out`."""
     from affcli.analysis.predictions import plot_predictions
 
+    output_dir(out, create=False)  # refuse a bad --out before the evaluation runs
     target = prepare(path, split, dataset, seed, obs)
     names = target.session.model.names
     for given in plot_given or []:

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from affcli.errors import InputError
-from affcli.io import atomic_write_text
+from affcli.io import atomic_write_text, output_dir
 
 AGENT = "xarm7"
 ROLLED = 0.03  # m of travel after the last hand contact that counts as rolled (as in `roll`)
@@ -528,10 +528,7 @@ def write_outputs(out: Path, outcome: Outcome, ic: ImitateConfig) -> list[Path]:
     xarm7.npy / xarm7_std.npy (generated, T x 8) and with --export-rate xarm7_joints.csv."""
     from affcli.io import write_npy
 
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise InputError(f"--out {out} exists and is not a folder")
-    out.mkdir(parents=True, exist_ok=True)
+    out = output_dir(Path(out))
     written = []
     if outcome.generated is not None:
         write_npy(out / f"{AGENT}.npy", outcome.generated.action)

@@ -24,7 +24,7 @@ from affcli import checkpoint
 from affcli.data.normalize import Normalizer
 from affcli.data.sampler import blend_weights
 from affcli.errors import InputError
-from affcli.io import as_observation, atomic_write_text, check_finite, write_image_png, write_npy
+from affcli.io import MAX_T, as_observation, atomic_write_text, check_finite, output_dir, write_image_png, write_npy
 from affcli.model.cnmp import BlendedCNMP
 from affcli.model.config import Channels, ModelConfig, from_dict
 
@@ -63,7 +63,7 @@ class Prediction:
 
     def save(self, out: Path) -> list[Path]:
         """NAME.npy + NAME_std.npy per trajectory; object.png (16-bit mm), object.npy, object_std.npy; query.json."""
-        out.mkdir(parents=True, exist_ok=True)
+        output_dir(out)
         written = []
         for c, r in self.outputs.items():
             write_npy(out / f"{c}.npy", r.mean)
@@ -153,8 +153,8 @@ class Predictor:
         if not givens:
             return []
         T = self.channels.T if T is None else T
-        if int(T) < 1:
-            raise InputError(f"T must be ≥ 1, got {T}")
+        if not 1 <= int(T) <= MAX_T:
+            raise InputError(f"T must be in 1..{MAX_T}, got {T}")
         want = self._want(want)
         checked = [self._check_given(g) for g in givens]
         B, H, W = len(checked), *self.channels.image_size

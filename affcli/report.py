@@ -74,6 +74,19 @@ class ReportPlan:
         self.dataset = Path(self.dataset or Path("datasets") / f"{self.scenario}.zarr")
         return self
 
+    def check_inputs(self) -> None:
+        """Refuse bad paths and files before any collection or training starts."""
+        from affcli.data.store import DatasetStore
+        from affcli.io import output_dir
+
+        output_dir(self.out, "--out", create=False)
+        output_dir(self.runs, "--runs", create=False)
+        load_config_file(self.config)
+        if self.dataset.exists() or self.dataset.is_symlink():  # a missing one is collected
+            held = DatasetStore.open(self.dataset).manifest["scenario"]  # StoreError: foreign or corrupt
+            if held != self.scenario:
+                raise InputError(f"--dataset {self.dataset} is a {held!r} dataset, not {self.scenario!r}")
+
 
 def command_line(plan: ReportPlan) -> str:
     """The `affcli report` command that makes this plan (options at their defaults left out)."""
@@ -358,6 +371,7 @@ def _baseline_md(gen: dict[str, dict[str, float]], channels: list[str], units: d
 
 def build_report(plan: ReportPlan) -> Path:
     plan.validate()
+    plan.check_inputs()
     from affcli.analysis.predictions import plot_predictions
     from affcli.data.tuples import load_rollouts
 

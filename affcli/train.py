@@ -11,7 +11,9 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import signal
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,6 +26,8 @@ from affcli.data.normalize import Normalizer
 from affcli.data.sampler import Batch, Sampler
 from affcli.data.tuples import Rollouts, TupleSet, build_tuples, load_rollouts, select_objects
 from affcli.errors import ConfigError, InputError
+from affcli.io import output_dir
+from affcli.lock import writer_lock
 from affcli.model.baseline import BaselineConfig
 from affcli.model.config import Channels, ModelConfig, TrainConfig, from_dict, to_json
 from affcli.model.kinds import TRAINABLE, build_model, check_kind
@@ -90,11 +94,27 @@ class Session:
     step: int = 0
 
 
+EVAL_ORDER = ("train", "demo", "test")  # the order new_meta and transfer_meta create the evaluation sets in
+
+
+def eval_order(eval_sets: dict) -> list[str]:
+    """Evaluation set names in their creation order. meta.json is written with sorted keys, so a
+    resumed run would otherwise see them in another order, and each set's observation draw is seeded
+    by its position: the order must not depend on whether the meta came from memory or disk."""
+    return sorted(eval_sets, key=lambda n: (EVAL_ORDER.index(n) if n in EVAL_ORDER else len(EVAL_ORDER), n))
+
+
 def build_session(meta: dict, ckpt: checkpoint.Checkpoint | None = None, init_weights: checkpoint.Checkpoint | None = None) -> Session:
-    mcfg = from_dict(ModelConfig, meta["model"], "model config").validate()
-    tcfg = from_dict(TrainConfig, meta["train"], "train config").validate()
-    channels = Channels.from_json(meta["channels"])
-    norm = Normalizer.from_json(meta["norm"])
+    where = f"checkpoint {ckpt.path}" if ckpt is not None else "run"
+    try:
+        mcfg = from_dict(ModelConfig, meta["model"], f"{where}: model config").validate()
+        tcfg = from_dict(TrainConfig, meta["train"], f"{where}: train config").validate()
+        channels = Channels.from_json(meta["channels"])
+        norm = Normalizer.from_json(meta["norm"])
+        [(s["path"], s["rows"], float(s["weight"])) for s in meta["sources"]]
+        [(s["path"], s["rows"]) for s in meta["eval_sets"].values()]
+    except (KeyError, TypeError, ValueError, AttributeError) as err:
+        raise InputError(f"{where}: meta.json is malformed ({type(err).__name__}: {err})") from None
     if tcfg.threads:
         torch.set_num_threads(tcfg.threads)
     device = torch.device("cuda" if tcfg.device in ("auto", "cuda") and torch.cuda.is_available() else "cpu")
@@ -103,7 +123,8 @@ def build_session(meta: dict, ckpt: checkpoint.Checkpoint | None = None, init_we
     cache: dict = {}
     sources = [(source_tuples(s, cache), float(s["weight"])) for s in meta["sources"]]
     sampler = Sampler(sources, channels, norm)
-    evaluator = Evaluator({name: source_tuples(s, cache) for name, s in meta["eval_sets"].items()}, channels, norm, tcfg.seed)
+    evaluator = Evaluator({name: source_tuples(meta["eval_sets"][name], cache) for name in eval_order(meta["eval_sets"])},
+                          channels, norm, tcfg.seed)
     torch.manual_seed(tcfg.seed)
     model = build_model(meta, channels, mcfg, sampler)
     if meta["model_kind"] == "knn":
@@ -250,7 +271,8 @@ def fit(s: Session, run_dir: Path, progress: bool = True) -> Path:
     metrics = open(run_dir / "metrics.jsonl", "a")
     last = None
     t0 = time.perf_counter()
-    with _progress(progress, s.step, tcfg.steps) as bar:
+    saved_at = time.monotonic()
+    with _progress(progress, s.step, tcfg.steps) as bar, _DeferredInterrupt() as interrupt:
         task = bar.add_task("train", total=tcfg.steps, completed=s.step, loss="-", info="")
         s.model.train()
         if s.step == 0 and tcfg.latents_every and s.model.has_latent:
@@ -275,11 +297,40 @@ def fit(s: Session, run_dir: Path, progress: bool = True) -> Path:
                 bar.update(task, info=_summary(rms))
             if tcfg.latents_every and s.model.has_latent and (s.step % tcfg.latents_every == 0 or done):
                 _save_latents(s, run_dir)
-            if s.step % tcfg.checkpoint_every == 0 or done:
+            # a checkpoint every checkpoint_every steps, at the end, after checkpoint_seconds of wall
+            # clock since the last one, and on Ctrl-C (after the step in flight, so that it is whole)
+            if (s.step % tcfg.checkpoint_every == 0 or done or interrupt.hit
+                    or time.monotonic() - saved_at >= tcfg.checkpoint_seconds):
                 last = save_session(s, run_dir)
+                saved_at = time.monotonic()
             bar.update(task, completed=s.step, loss=f"{loss.item():.3f}")
+            if interrupt.hit:
+                metrics.close()
+                print(f"affcli: saved {last} (step {s.step})", file=sys.stderr)
+                raise KeyboardInterrupt
     metrics.close()
     return last if last is not None else checkpoint.resolve(run_dir)
+
+
+class _DeferredInterrupt:
+    """Ctrl-C while training: finish the optimiser step in flight, then checkpoint and stop (an
+    interrupt in the middle of a step would leave weights half-updated). A second Ctrl-C stops at once."""
+
+    def __enter__(self):
+        self.hit = False
+        self._old = None
+        if threading.current_thread() is threading.main_thread():  # signal handlers live in the main thread
+            self._old = signal.signal(signal.SIGINT, self._handle)
+        return self
+
+    def _handle(self, signum, frame) -> None:
+        if self.hit:
+            raise KeyboardInterrupt
+        self.hit = True
+
+    def __exit__(self, *exc) -> None:
+        if self._old is not None:
+            signal.signal(signal.SIGINT, self._old)
 
 
 def index_only(s: Session, run_dir: Path) -> Path:
@@ -344,35 +395,67 @@ def _progress(enabled: bool, start: int, total: int):
 
 
 # -- entry point ---------------------------------------------------------------------------------------
-def prepare_run_dir(out: Path, resume: bool, overwrite: bool) -> checkpoint.Checkpoint | None:
-    """The checkpoint to resume from (None for a fresh run); refuses to clobber an existing run."""
-    has_ckpt = out.exists() and any(out.glob("ckpt-*/meta.json"))
-    if resume and has_ckpt:
-        return checkpoint.load(out, with_optim=True)
+# What a run folder holds (written by fit/save_session/checkpoint.save): only these may be deleted
+# by --overwrite; a folder with anything else in it is not ours to empty.
+RUN_ENTRIES = ("metrics.jsonl", "latents", checkpoint.LATEST, "ckpt-*", ".ckpt-*.tmp-*", ".metrics.jsonl.tmp",
+               f".{checkpoint.LATEST}.tmp-*")
+
+
+def foreign_entries(out: Path) -> list[str]:
+    """Names in a run folder that affcli does not write (empty for a run folder or an empty one)."""
+    return sorted(p.name for p in out.iterdir() if not any(p.match(pat) for pat in RUN_ENTRIES))
+
+
+def check_run_dir(out: Path, resume: bool, overwrite: bool) -> tuple[checkpoint.Checkpoint | None, bool]:
+    """(the checkpoint to resume from or None, whether an old run must be cleared first). Changes
+    nothing: a command builds its session (checking every input) before make_run_dir touches `out`.
+    Never lets a run write into, or clear, a folder holding anything that is not part of a run."""
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out} is a file, not a run folder")
+    foreign = foreign_entries(out) if out.exists() else []
+    if foreign:
+        raise InputError(f"--out {out} is not empty and is not an affcli run folder (it holds {', '.join(foreign[:3])}"
+                         f"{', …' if len(foreign) > 3 else ''}); choose another --out")
+    if resume and any(out.glob("ckpt-*/meta.json")):
+        return checkpoint.load(out, with_optim=True), False
     if out.exists() and any(out.iterdir()) and not resume:
         if not overwrite:
-            raise ConfigError(f"{out} already holds a run; use --resume to continue it or --overwrite to replace it")
-        shutil.rmtree(out)
-    out.mkdir(parents=True, exist_ok=True)
-    return None
+            raise InputError(f"{out} already holds a run; use --resume to continue it or --overwrite to replace it")
+        return None, True
+    output_dir(out, create=False)
+    return None, False
+
+
+def make_run_dir(out: Path, clear: bool) -> None:
+    """Create the run folder; clear=True first deletes an old run's entries (check_run_dir has made
+    sure that nothing else is there)."""
+    if clear:
+        for entry in out.iterdir():
+            shutil.rmtree(entry) if entry.is_dir() else entry.unlink()
+    output_dir(out)
 
 
 def train(run: TrainRun, progress: bool = True, steps_override: int | None = None) -> Path:
     """Train (or resume) a run; returns the final checkpoint folder."""
     out = Path(run.out) if run.out is not None else default_run_dir(run.dataset)
-    # a fresh run checks its dataset before prepare_run_dir may clear an old run (--overwrite)
+    # a fresh run checks its dataset before make_run_dir may clear an old run (--overwrite)
     fresh = lambda: new_meta(run.dataset, run.model, run.train, run.kind, run.baseline, run.objects)  # noqa: E731
     meta = None if run.resume else fresh()
-    ckpt = prepare_run_dir(out, run.resume, run.overwrite)
-    if ckpt is None:
-        s = build_session(meta or fresh())
-        if s.optimizer is None:  # the nearest-neighbour index: built, evaluated once, saved
-            return index_only(s, out)
-        return fit(s, out, progress)
-    meta = dict(ckpt.meta)
-    if steps_override is not None:
-        meta["train"] = {**meta["train"], "steps": steps_override}
-    if meta["train"]["steps"] <= ckpt.step:
-        print(f"affcli: {out} is already at step {ckpt.step} of {meta['train']['steps']}", file=sys.stderr)
-        return ckpt.path
-    return fit(build_session(meta, ckpt), out, progress)
+    with writer_lock(out, "the run (with --resume)"):
+        ckpt, clear = check_run_dir(out, run.resume, run.overwrite)
+        if ckpt is None:
+            s = build_session(meta or fresh())
+            make_run_dir(out, clear)
+            if s.optimizer is None:  # the nearest-neighbour index: built, evaluated once, saved
+                return index_only(s, out)
+            return fit(s, out, progress)
+        meta = dict(ckpt.meta)
+        if Path(run.dataset).resolve() != Path(meta["dataset"]["path"]).resolve():
+            raise InputError(f"--resume: {out} was trained on {meta['dataset']['path']}, not {run.dataset}; "
+                             "give that dataset, or train a new run with another --out")
+        if steps_override is not None:
+            meta["train"] = {**meta["train"], "steps": steps_override}
+        if meta["train"]["steps"] <= ckpt.step:
+            print(f"affcli: {out} is already at step {ckpt.step} of {meta['train']['steps']}", file=sys.stderr)
+            return ckpt.path
+        return fit(build_session(meta, ckpt), out, progress)

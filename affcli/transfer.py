@@ -16,9 +16,10 @@ from pathlib import Path
 from affcli import checkpoint
 from affcli.data.tuples import load_rollouts
 from affcli.errors import ConfigError, InputError
+from affcli.lock import writer_lock
 from affcli.model.config import Channels
 from affcli.model.kinds import TRAINABLE
-from affcli.train import build_session, dataset_hash, fit, prepare_run_dir
+from affcli.train import build_session, check_run_dir, dataset_hash, fit, make_run_dir
 
 
 @dataclass
@@ -87,7 +88,10 @@ def transfer(run: TransferRun, progress: bool = True) -> Path:
     if out.resolve() == parent.run_dir.resolve():
         raise ConfigError(f"--out {out} is the parent's own run folder; choose another")
     meta = transfer_meta(parent, run)
-    resume_from = prepare_run_dir(out, run.resume, run.overwrite)
-    if resume_from is not None:
-        return fit(build_session(resume_from.meta, resume_from), out, progress)
-    return fit(build_session(meta, init_weights=parent), out, progress)
+    with writer_lock(out, "the run (with --resume)"):
+        resume_from, clear = check_run_dir(out, run.resume, run.overwrite)
+        if resume_from is not None:
+            return fit(build_session(resume_from.meta, resume_from), out, progress)
+        session = build_session(meta, init_weights=parent)  # checks the demo and replay data first
+        make_run_dir(out, clear)
+        return fit(session, out, progress)

@@ -7,6 +7,28 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 
+# The smallest model worth training in a test: seconds on one core.
+TINY_MODEL = """\
+[model]
+latent = 16
+hidden = 32
+layers = 2
+conv_channels = [4, 8, 8]
+"""
+DELETE = object()  # set_path sentinel: remove the key
+
+
+def set_path(obj, path: tuple, value):
+    """obj with the value at `path` (keys / list indices) replaced, or removed for DELETE; returns obj."""
+    node = obj
+    for key in path[:-1]:
+        node = node[key]
+    if value is DELETE:
+        del node[path[-1]]
+    else:
+        node[path[-1]] = value
+    return obj
+
 
 def run_cli(*args: str, check_rc: int | None = None, timeout: float = 300, **kw) -> subprocess.CompletedProcess:
     """Run `affcli ARGS` in a fresh interpreter, as a user's shell would."""

@@ -13,7 +13,7 @@ HELP = "Collect PyBullet rollouts of a scenario (insert, grasp, roll, move) into
 def collect(
     scenario: str = typer.Argument(..., help="Scenario name: insert, grasp, roll, move."),
     out: Optional[Path] = typer.Option(None, "--out", "-o", help="Output store (default datasets/SCENARIO.zarr)."),
-    seed: int = typer.Option(0, "--seed", help="Run seed: the same seed gives the same dataset."),
+    seed: int = typer.Option(0, "--seed", min=0, max=2**32 - 1, help="Run seed: the same seed gives the same dataset."),
     workers: Optional[int] = typer.Option(None, "--workers", "-j", min=1, help="Worker processes (default: number of cores)."),
     rollouts_per_object: Optional[int] = typer.Option(None, "--rollouts-per-object", "-k", min=1, help="Override the scenario's rollouts per (agent, object)."),
     config: Optional[Path] = typer.Option(None, "--config", help="Your own scenario TOML (same keys as the shipped one)."),

@@ -39,8 +39,17 @@ def validate(dataset: Path = DatasetArg) -> None:
     """Check a dataset thoroughly (manifest, arrays, chunks, values, stats); exit 2 if anything is wrong."""
     from affcli.data.store import DatasetStore
 
-    store = DatasetStore.open(dataset)
+    from affcli.errors import ConfigError, StoreError
+    from affcli.sim.scenarios import available, check_config
+
+    store = DatasetStore.open(dataset, check=False)  # validate lists every problem, not open's first few
     store.validate()
+    manifest = store.manifest
+    try:  # the scenario config it was collected with must pass today's checks (signs, ranges, keys)
+        if manifest["scenario"] in available():  # a store written by other tools has no affcli scenario
+            check_config(manifest["scenario"], manifest["config"])
+    except ConfigError as err:
+        raise StoreError(f"{dataset} was collected with an invalid scenario config: {err}") from None
     typer.echo(f"{dataset}: ok ({store.committed} rollouts, scenario {store.manifest['scenario']})")
 
 
@@ -49,15 +58,22 @@ def show(
     dataset: Path = DatasetArg,
     rollout: int = typer.Option(0, "--rollout", "-r", help="Index of the rollout to plot."),
     out: Path | None = typer.Option(
-        None, "--out", "-o", help="PNG to write [default: <dataset name>-rollout<I>.png]."
+        None, "--out", "-o", help="PNG to write, or a folder for it [default: <dataset name>-rollout<I>.png]."
     ),
 ) -> None:
     """Plot one rollout (depth image, effect and joint trajectories) to a PNG."""
     from affcli.data.inspect import show_rollout
     from affcli.data.store import DatasetStore
 
+    from affcli.errors import InputError
+    from affcli.io import output_file
+
+    default = Path(f"{dataset.stem}-rollout{rollout}.png")
+    target = default if out is None else out / default if out.is_dir() else out  # a folder: the default name in it
+    if target.suffix.lower() != ".png":
+        raise InputError(f"--out {out} must name a .png file or an existing folder")
+    output_file(target)
     store = DatasetStore.open(dataset)
-    target = out if out is not None else Path(f"{dataset.stem}-rollout{rollout}.png")
     written = show_rollout(store, rollout, target)
     typer.echo(str(written))  # the result: where the figure is
 

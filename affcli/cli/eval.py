@@ -20,7 +20,7 @@ def eval_(
     plot_given: Optional[list[str]] = typer.Option(None, "--plot-given", help="Input configuration to plot, e.g. object or effect+ur10; repeatable (default: object, and all channels)."),
     obs: int = typer.Option(5, "--obs", min=1, help="Observation points per given trajectory channel, the same for every model kind (≥ T: whole trajectories)."),
     as_json: bool = typer.Option(False, "--json", help="Print table.json on stdout instead of the tables."),
-    seed: Optional[int] = typer.Option(None, "--seed", help="Seed of the evaluation draws (default: the run's own seed); same seed, same table."),
+    seed: Optional[int] = typer.Option(None, "--seed", min=0, max=2**32 - 1, help="Seed of the evaluation draws (default: the run's own seed); same seed, same table."),
 ) -> None:
     import json
 

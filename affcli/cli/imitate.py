@@ -27,7 +27,7 @@ def imitate(
     out: Optional[Path] = typer.Option(None, "--out", "-o", help="Folder for imitation.json (+ imitation.md with --all; xarm7.npy, xarm7_std.npy for one demo)."),
     export_rate: Optional[float] = typer.Option(None, "--export-rate", help="Also write OUT/xarm7_joints.csv: joint angles (rad) at this rate (Hz) for a real xArm."),
     as_json: bool = typer.Option(False, "--json", help="Print the results as JSON on stdout."),
-    seed: int = typer.Option(0, "--seed", help="Seed (prediction and physics are deterministic; it seeds torch)."),
+    seed: int = typer.Option(0, "--seed", min=0, max=2**32 - 1, help="Seed (prediction and physics are deterministic; it seeds torch)."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
 ) -> None:
     import json

@@ -34,7 +34,7 @@ def query(
     out: Optional[Path] = typer.Option(None, "--out", "-o", help="Folder for NAME.npy, NAME_std.npy, object.png and query.json."),
     as_json: bool = typer.Option(False, "--json", help="Print the query summary as JSON on stdout."),
     weights: Optional[str] = typer.Option(None, "--weights", help="Blending weights of the given channels, e.g. object=0.5,effect=0.5."),
-    T: Optional[int] = typer.Option(None, "--T", min=1, help="Time points of generated trajectories (default: the dataset's own, 100)."),
+    T: Optional[int] = typer.Option(None, "--T", min=1, max=10_000, help="Time points of generated trajectories (default: the dataset's own, 100)."),
 ) -> None:
     import json
     import sys
@@ -51,6 +51,10 @@ def query(
             raise InputError(f"--weights expects NAME=NUMBER pairs, got {weights!r}") from None
     if object_ is None and effect is None and not agents:
         raise InputError("give at least one of --object, --effect, --agent NAME=FILE to condition on")
+    if out is not None:
+        from affcli.io import output_dir
+
+        output_dir(out, create=False)  # refuse a bad --out before loading anything
     if checkpoint is None:
         from affcli.checkpoint import newest_run
 

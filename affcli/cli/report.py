@@ -26,7 +26,7 @@ def report(
     baseline_steps: Optional[int] = typer.Option(None, "--baseline-steps", min=1, help="Steps of the concatenation baselines (default: --steps)."),
     no_transfer: bool = typer.Option(False, "--no-transfer", help="roll: skip the transfer table (Table III)."),
     draws: int = typer.Option(5, "--draws", min=1, help="Evaluation draws per run."),
-    seed: int = typer.Option(0, "--seed", help="Seed of the collection when the dataset is missing (training seeds are 0..seeds-1)."),
+    seed: int = typer.Option(0, "--seed", min=0, max=2**32 - 1, help="Seed of the collection when the dataset is missing (training seeds are 0..seeds-1)."),
     rollouts_per_object: Optional[int] = typer.Option(None, "--rollouts-per-object", min=1, help="Collection size when the dataset is missing (small runs)."),
     threads: int = typer.Option(0, "--threads", min=0, help="torch threads per run (0 = default)."),
 ) -> None:

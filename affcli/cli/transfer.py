@@ -17,7 +17,7 @@ def transfer(
     replay_ratio: float = typer.Option(0.5, "--replay-ratio", help="Share of each batch taken from the replay data, in [0, 1)."),
     steps: int = typer.Option(1500, "--steps", min=1, help="Steps of continued training."),
     out: Optional[Path] = typer.Option(None, "--out", "-o", help="New run folder (default checkpoints/PARENT-DEMO, or checkpoints/DEMO when DEMO starts with PARENT-)."),
-    seed: Optional[int] = typer.Option(None, "--seed", help="Sampling seed (default: the parent's)."),
+    seed: Optional[int] = typer.Option(None, "--seed", min=0, max=2**32 - 1, help="Sampling seed (default: the parent's)."),
     resume: bool = typer.Option(False, "--resume", help="Continue an interrupted transfer run in --out."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing run folder."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress line."),

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from affcli.data.store import DatasetStore
-from affcli.errors import InputError
+from affcli.errors import InputError, StoreError
 
 
 def dataset_info(store: DatasetStore) -> dict[str, Any]:
@@ -36,11 +36,11 @@ def dataset_info(store: DatasetStore) -> dict[str, Any]:
     counts = Counter(codes)
     outcomes = [
         {
-            "agent": agents[a],
-            "object": objects[o]["name"],
-            "action": m["actions"][act],
-            **{k: m[f"{k}s"][c] for k, c in zip(tasks, task)},
-            "outcome": m["outcomes"][out],
+            "agent": _entry(store, "agents", agents, a),
+            "object": _entry(store, "objects", objects, o)["name"],
+            "action": _entry(store, "actions", m["actions"], act),
+            **{k: _entry(store, f"{k}s", m[f"{k}s"], c) for k, c in zip(tasks, task)},
+            "outcome": _entry(store, "outcomes", m["outcomes"], out),
             "count": n,
         }
         for (a, o, act, out, *task), n in counts.items()
@@ -70,11 +70,21 @@ def rollout_summary(store: DatasetStore, index: int) -> dict[str, str]:
     m = store.manifest
     row = [index]
     return {
-        "agent": list(m["agents"])[int(store.read("agent", row)[0])],
-        "object": m["objects"][int(store.read("object", row)[0])]["name"],
-        "action": m["actions"][int(store.read("action", row)[0])],
-        "outcome": m["outcomes"][int(store.read("outcome", row)[0])],
+        "agent": _entry(store, "agents", list(m["agents"]), int(store.read("agent", row)[0])),
+        "object": _entry(store, "objects", m["objects"], int(store.read("object", row)[0]))["name"],
+        "action": _entry(store, "actions", m["actions"], int(store.read("action", row)[0])),
+        "outcome": _entry(store, "outcomes", m["outcomes"], int(store.read("outcome", row)[0])),
     }
+
+
+def _entry(store: DatasetStore, table: str, entries: list, code: int) -> Any:
+    """entries[code]; StoreError (not IndexError) when a stored code does not index its manifest table."""
+    if not 0 <= code < len(entries):
+        raise StoreError(
+            f"{store.path}: a stored code {code} does not index the manifest table {table!r} "
+            f"({len(entries)} entries); run `affcli dataset validate {store.path}`"
+        )
+    return entries[code]
 
 
 def show_rollout(store: DatasetStore, index: int, out_png: str | Path) -> Path:
@@ -123,10 +133,12 @@ def show_rollout(store: DatasetStore, index: int, out_png: str | Path) -> Path:
     fig.suptitle(
         f"rollout {index}: {names['agent']} · {names['object']} · {names['action']} → {names['outcome']}"
     )
+    from affcli.io import atomic_savefig
+
     out = Path(out_png)
-    if not out.parent.exists():
+    if not out.parent.is_dir():
         raise InputError(f"cannot write {out}: directory {out.parent} does not exist")
-    fig.savefig(out, dpi=100)
+    atomic_savefig(fig, out, dpi=100, format="png")
     return out
 
 
@@ -157,17 +169,18 @@ def outcome_table(summary: dict[str, Any]):
 def export_rollout(store: DatasetStore, index: int, out: str | Path) -> list[Path]:
     """One rollout as query input files: object.png (16-bit mm), object.npy (m), effect.npy (T, d),
     effect_final.npz (only t = 1, the paper's imitation input) and AGENT.npy for the acting agent."""
-    from affcli.io import write_image_png, write_npy
+    from affcli.io import output_dir, write_image_png, write_npy
 
     agent = rollout_summary(store, index)["agent"]  # also checks the index
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    output_dir(Path(out), create=False)
     row = slice(index, index + 1)
-    depth = store.read("depth", row)[0]
+    depth = store.read("depth", row)[0]  # everything is read before the folder is made
     effect = store.read("effect", row)[0]
+    joints = store.read(f"joints/{agent}", row)[0]
+    out = output_dir(Path(out))
     write_image_png(out / "object.png", depth)
     write_npy(out / "object.npy", depth)
     write_npy(out / "effect.npy", effect)
     np.savez(out / "effect_final.npz", t=np.ones(1, np.float32), y=effect[-1:].astype(np.float32))
-    write_npy(out / f"{agent}.npy", store.read(f"joints/{agent}", row)[0])
+    write_npy(out / f"{agent}.npy", joints)
     return [out / n for n in ("object.png", "object.npy", "effect.npy", "effect_final.npz", f"{agent}.npy")]

@@ -23,6 +23,40 @@ and new rows is replaced as a whole, so its committed rows are identical in the 
 
 Single writer only: exactly one process (the collector's main process) may append to a store.
 Two writers would race on the read-modify-write of shared chunks and of the manifest.
+
+Self-description (for tools that open the store with plain zarr). Only rows ``[0, committed)`` of
+any array hold data, ``committed`` being the root attribute ``affcli.committed`` (the group
+``rollouts`` says so in its ``description`` attribute). Every array has zarr v3 ``dimension_names``,
+the first always ``"rollout"``::
+
+    agent, action, object, outcome, seed   ("rollout",)
+    effect                                 ("rollout", "time", "effect_dim")
+    depth                                  ("rollout", "y", "x")
+    joints/<agent>                         ("rollout", "time", "joint")
+    anything else (scenario extras)        ("rollout", "axis1", "axis2", ...)
+
+and these attributes (schema ``affcli_schema`` = 1; keys not listed are absent)::
+
+    affcli_schema  int        1, the version of this attribute schema
+    description    str        what one row holds
+    units          str        unit of every value: depth "m"; effect the manifest's effect.units
+                              (e.g. "m", "N"); joints "mixed" (see column_units) or "rad"; codes
+                              "code into manifest <table>"; absent where unknown (seed, extras)
+    code_table     str        codes only: the manifest key that the codes index ("agents": the
+                              order of its keys; roll's direction extra: "directions")
+    effect_name    str        effect only: the manifest's effect.name (e.g. "object_displacement")
+    column_names   list[str]  joints only: one per column, the manifest's agents[a].joints
+    column_units   list[str]  joints only: "rad" for each arm joint angle, "1" for the column named
+                              gripper_closure (the last one in affcli: 0 open .. 1 commanded fully
+                              closed; see sim/robots.py)
+    agent          str        joints only: the agent whose rows these are
+    agent_code     int        joints only: that agent's code in rollouts/agent
+    padding        str        joints only: rows whose rollouts/agent != agent_code are zero padding
+                              (another agent acted)
+
+They are written once at create (array metadata is never rewritten) and are pure metadata: data,
+chunking and codecs are unchanged, and so is the manifest (no effect on ``config_hash``). Stores
+written before they existed have none and are read and validated exactly as before.
 """
 
 from __future__ import annotations
@@ -34,6 +68,7 @@ import json
 import math
 import os
 import shutil
+import stat
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -71,6 +106,14 @@ TARGET_CHUNK_BYTES = 8 * 2**20
 STD_FLOOR = 1e-6
 # Rows per block when scanning a whole array (stats, validate), to bound memory.
 SCAN_ROWS = 256
+# Version of the per-array attribute schema (module doc); absent on stores written before it.
+ARRAY_SCHEMA = 1
+# Row arrays whose values are codes into a manifest table.
+CODE_TABLES = {"agent": "agents", "action": "actions", "object": "objects", "outcome": "outcomes"}
+# Manifest tables that open() requires (the code arrays index them).
+TABLE_KEYS = ("agents", "objects", "actions", "outcomes")
+# At most this many problems are spelled out in open()'s one-line refusal.
+OPEN_PROBLEMS_SHOWN = 5
 
 
 @dataclass(frozen=True)
@@ -142,6 +185,10 @@ class DatasetStore:
                 raise StoreError(f"{path} exists and is not an affcli dataset; refusing to overwrite it")
             if not overwrite:
                 raise StoreError(f"{path} already exists; use --overwrite to replace it")
+            foreign = _foreign_entries(path)
+            if foreign:
+                raise StoreError(f"{path} holds files that affcli did not write ({', '.join(foreign[:3])}); "
+                                 "refusing to delete them: move them out or choose another --out")
         _check_writable(path)
         if _occupied(path):
             shutil.rmtree(path)  # only reached for an affcli store with overwrite=True
@@ -167,28 +214,46 @@ class DatasetStore:
             # The manifest goes first: a crash while creating arrays leaves a store that is
             # recognisably ours (committed 0), which open_or_resume simply recreates.
             group.attrs.put({MANIFEST_ATTR: full})
+            group.create_group(ARRAYS_GROUP, attributes={
+                "affcli_schema": ARRAY_SCHEMA,
+                "description": (
+                    "one row per rollout along axis 0 of every array; only rows [0, committed) hold data, "
+                    f"committed being the root attribute {MANIFEST_ATTR}.committed"
+                ),
+            })
             for name, spec in arrays.items():
                 row_bytes = max(1, math.prod(spec.shape) * np.dtype(spec.dtype).itemsize)
                 chunk_rows = max(1, min(MAX_CHUNK_ROWS, TARGET_CHUNK_BYTES // row_bytes, n_rows or 1))
+                attributes, dimension_names = _array_metadata(name, spec, full)
                 group.create_array(
                     f"{ARRAYS_GROUP}/{name}",
                     shape=(n_rows, *spec.shape),
                     chunks=(chunk_rows, *spec.shape),  # whole rows per chunk
                     dtype=spec.dtype,
                     fill_value=0,
+                    dimension_names=dimension_names,  # metadata only: data and chunks are unaffected
+                    attributes=attributes,
                 )
         except OSError as err:
             raise StoreError(f"cannot create dataset at {path}: {err}") from err
         return cls(path, group, full, writable=True)
 
     @classmethod
-    def open(cls, path: str | os.PathLike[str], writable: bool = False) -> DatasetStore:
-        """Open an existing store. StoreError if missing, not Zarr v3, not ours, or structurally broken."""
+    def open(cls, path: str | os.PathLike[str], writable: bool = False, check: bool = True) -> DatasetStore:
+        """Open an existing store. StoreError if missing, not Zarr v3, not ours, or broken.
+
+        The checks are cheap (metadata and file sizes, no chunk is decoded): the manifest's shape
+        (tables, counters), every array against the manifest, and every chunk file of the committed
+        rows exists and is not empty (zarr would read a missing chunk as zeros). Damage inside a chunk
+        shows when it is read: ``read`` raises StoreError. ``check=False`` skips all of this, for
+        ``validate``, which lists every problem instead of the first few.
+        """
         path = Path(path)
         if not path.exists():
             raise StoreError(f"no dataset at {path}")
         if not path.is_dir():
             raise StoreError(f"{path} is not a dataset (a Zarr v3 directory store); it is a file")
+        _check_root_json(path)
         try:
             group = zarr.open_group(
                 LocalStore(path, read_only=not writable),
@@ -198,7 +263,7 @@ class DatasetStore:
             )
             attrs = dict(group.attrs)
         except Exception as err:  # zarr raises several types for "not a group here"
-            raise StoreError(f"{path} is not a Zarr v3 group ({type(err).__name__}: {err})") from err
+            raise StoreError(f"{path} is not a Zarr v3 group ({_error_text(err)})") from err
 
         manifest = attrs.get(MANIFEST_ATTR)
         if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
@@ -211,9 +276,18 @@ class DatasetStore:
                 f"(this affcli {__version__} reads version {FORMAT_VERSION})"
             )
         store = cls(path, group, manifest, writable=writable)
-        problems = store._structure_problems()
-        if problems:
-            raise StoreError(f"{path} is a corrupt affcli dataset:\n  - " + "\n  - ".join(problems))
+        if check:
+            problems = store._structure_problems() + _manifest_problems(manifest)
+            if not problems:  # the chunk check needs arrays that match the manifest
+                problems = store._missing_chunk_problems()
+            if problems:
+                shown = problems[:OPEN_PROBLEMS_SHOWN]
+                if len(problems) > len(shown):
+                    shown.append(f"and {len(problems) - len(shown)} more")
+                raise StoreError(
+                    f"{path} is a corrupt affcli dataset: {'; '.join(shown)}; "
+                    f"run `affcli dataset validate {path}` for a full report"
+                )
         return store
 
     @classmethod
@@ -329,7 +403,21 @@ class DatasetStore:
     # ------------------------------------------------------------------ reading
 
     def read(self, name: str, rows: slice | np.ndarray | list[int] | None = None) -> np.ndarray:
-        """Committed rows of one array: all of them, a slice, or an index array (in range(committed))."""
+        """Committed rows of one array: all of them, a slice, or an index array (in range(committed)).
+
+        StoreError (one line, naming the array) if a chunk holding them cannot be decoded."""
+        try:
+            return self._read(name, rows)
+        except (StoreError, InputError):
+            raise
+        except Exception as err:  # zarr / numcodecs: a truncated or overwritten chunk fails to decode
+            raise StoreError(
+                f"{self.path}: array {ARRAYS_GROUP}/{name} cannot be read ({_error_text(err)}); the dataset "
+                f"is damaged, run `affcli dataset validate {self.path}`"
+            ) from err
+
+    def _read(self, name: str, rows: slice | np.ndarray | list[int] | None = None) -> np.ndarray:
+        """``read`` without turning decode errors into StoreError."""
         array = self._array(name)
         committed = self.committed
         if rows is None:
@@ -364,16 +452,17 @@ class DatasetStore:
     def validate(self) -> None:
         """Check everything; one StoreError that lists every problem found."""
         structure = self._structure_problems()
-        problems = list(structure)
+        tables = _manifest_problems(self._manifest)  # includes "lacks" for the TABLE_KEYS
+        problems = structure + tables
         m = self._manifest
         if m.get("status") != "complete":
             problems.append(f"status is {m.get('status')!r}, not 'complete' (collection unfinished?)")
         if m.get("committed") != m.get("n_rows"):
             problems.append(f"{m.get('committed')} of {m.get('n_rows')} planned rows committed")
         for key in REQUIRED_KEYS:
-            if key not in m:
+            if key not in m and key not in TABLE_KEYS:
                 problems.append(f"manifest lacks {key!r}")
-        if not structure:  # content checks need the arrays to match the manifest
+        if not structure and not tables:  # content checks need arrays and tables that match the manifest
             problems += self._missing_chunk_problems()
             problems += self._content_problems()
             problems += _stats_problems(m.get("stats"), self.specs)
@@ -385,10 +474,10 @@ class DatasetStore:
         m = self._manifest
         problems: list[str] = []
         n_rows, committed = m.get("n_rows"), m.get("committed")
-        if not isinstance(n_rows, int) or n_rows < 0:
-            problems.append(f"manifest n_rows is {n_rows!r}")
-        if not isinstance(committed, int) or committed < 0 or (isinstance(n_rows, int) and committed > n_rows):
-            problems.append(f"manifest committed is {committed!r} (n_rows {n_rows!r})")
+        if not _is_int(n_rows) or n_rows < 0:
+            problems.append(f"manifest n_rows is {n_rows!r}, not a non-negative integer")
+        if not _is_int(committed) or committed < 0 or (_is_int(n_rows) and committed > n_rows):
+            problems.append(f"manifest committed is {committed!r}, not an integer in 0..n_rows ({n_rows!r})")
         if m.get("status") not in ("writing", "complete"):
             problems.append(f"manifest status is {m.get('status')!r}")
         arrays = m.get("arrays")
@@ -402,8 +491,8 @@ class DatasetStore:
                 continue
             try:
                 array = self._array(name)
-            except StoreError:
-                problems.append(f"array {ARRAYS_GROUP}/{name} is missing")
+            except StoreError as err:
+                problems.append(str(err).removeprefix(f"{self.path}: "))
                 continue
             want_shape = (n_rows, *spec.shape)
             if tuple(array.shape) != want_shape or array.dtype != np.dtype(spec.dtype):
@@ -416,17 +505,27 @@ class DatasetStore:
         return problems
 
     def _missing_chunk_problems(self) -> list[str]:
+        """Every chunk file of the committed rows exists and is not empty (one stat per chunk)."""
         # Zarr reads a missing chunk as fill values without complaint, so look for the files.
+        # An encoded chunk (bytes + zstd) is never empty: a zero-byte file is a truncated one.
         problems = []
-        for name in self.specs:
+        for name, spec in self.specs.items():
+            if math.prod(spec.shape) == 0:
+                continue  # rows without elements: zarr writes no chunks
             array = self._array(name)
             chunk_rows = array.chunks[0]
             zeros = (0,) * (array.ndim - 1)
             for c in range(math.ceil(self.committed / chunk_rows)):
                 key = array.metadata.encode_chunk_key((c, *zeros))
-                if not (self.path / ARRAYS_GROUP / name / key).is_file():
-                    rows = f"{c * chunk_rows}..{min(self.committed, (c + 1) * chunk_rows) - 1}"
+                rows = f"{c * chunk_rows}..{min(self.committed, (c + 1) * chunk_rows) - 1}"
+                try:
+                    info = (self.path / ARRAYS_GROUP / name / key).stat()
+                except OSError:
+                    info = None
+                if info is None or not stat.S_ISREG(info.st_mode):
                     problems.append(f"array {ARRAYS_GROUP}/{name}: chunk {key} (rows {rows}) is missing")
+                elif info.st_size == 0:
+                    problems.append(f"array {ARRAYS_GROUP}/{name}: chunk {key} (rows {rows}) is empty (0 bytes)")
         return problems
 
     def _content_problems(self) -> list[str]:
@@ -441,10 +540,13 @@ class DatasetStore:
         problems = []
         for name in self.specs:
             try:
-                for start, block in self.blocks(name):
+                for start in range(0, self.committed, SCAN_ROWS):
+                    block = self._read(name, slice(start, start + SCAN_ROWS))
                     where = f"array {ARRAYS_GROUP}/{name} rows {start}..{start + len(block) - 1}"
                     if block.dtype.kind == "f" and not np.isfinite(block).all():
                         problems.append(f"{where}: non-finite values")
+                    if name == "depth" and block.size and block.min() < 0:
+                        problems.append(f"{where}: negative depth {float(block.min()):g} (metres from the camera)")
                     if name in tables and block.size:
                         lo, hi = int(block.min()), int(block.max())
                         if lo < 0 or hi >= tables[name]:
@@ -452,7 +554,7 @@ class DatasetStore:
                                 f"{where}: {name} codes span {lo}..{hi}, the manifest table has {tables[name]} entries"
                             )
             except Exception as err:  # a damaged chunk fails to decode
-                problems.append(f"array {ARRAYS_GROUP}/{name} cannot be read: {type(err).__name__}: {err}")
+                problems.append(f"array {ARRAYS_GROUP}/{name} cannot be read: {_error_text(err)}")
         return problems
 
     # ------------------------------------------------------------------ internals
@@ -463,8 +565,12 @@ class DatasetStore:
                 array = self._group[f"{ARRAYS_GROUP}/{name}"]
             except KeyError:
                 array = None
+            except Exception as err:  # e.g. its zarr.json is not valid array metadata
+                raise StoreError(
+                    f"{self.path}: array {ARRAYS_GROUP}/{name} has unreadable metadata ({_error_text(err)})"
+                ) from err
             if not isinstance(array, zarr.Array):
-                raise StoreError(f"{self.path} has no array {ARRAYS_GROUP}/{name}")
+                raise StoreError(f"{self.path}: array {ARRAYS_GROUP}/{name} is missing")
             # Write chunks even when all zeros (e.g. padded joints of another agent), so that a
             # missing chunk file always means damage (see _missing_chunk_problems).
             self._arrays[name] = array.with_config({"write_empty_chunks": True})
@@ -633,6 +739,31 @@ def _occupied(path: Path) -> bool:
     return path.exists() or path.is_symlink()
 
 
+def _foreign_entries(path: Path) -> list[str]:
+    """Entries of a store folder that a store does not consist of: a group (the root, rollouts/,
+    rollouts/joints/) holds only its zarr.json and child nodes (folders with a zarr.json); an
+    array's folder (zarr.json + chunks) is not looked into."""
+    foreign: list[str] = []
+
+    def walk(group: Path, prefix: str) -> None:
+        for entry in sorted(group.iterdir()):
+            meta = entry / "zarr.json"
+            if entry.name == "zarr.json":
+                continue
+            if entry.is_dir() and meta.is_file():
+                try:
+                    kind = json.loads(meta.read_text()).get("node_type")
+                except (OSError, ValueError, AttributeError):
+                    kind = None
+                if kind == "group":
+                    walk(entry, f"{prefix}{entry.name}/")
+                continue
+            foreign.append(prefix + entry.name)
+
+    walk(path, "")
+    return foreign
+
+
 def _read_manifest_or_none(path: Path) -> dict[str, Any] | None:
     """The manifest if path is an affcli store, else None (foreign file or directory)."""
     meta = path / "zarr.json"
@@ -642,12 +773,184 @@ def _read_manifest_or_none(path: Path) -> dict[str, Any] | None:
         root = json.loads(meta.read_text())
     except (OSError, ValueError):
         return None
-    if root.get("zarr_format") != 3 or root.get("node_type") != "group":
+    if not isinstance(root, dict) or root.get("zarr_format") != 3 or root.get("node_type") != "group":
         return None
-    manifest = root.get("attributes", {}).get(MANIFEST_ATTR)
+    attributes = root.get("attributes", {})
+    manifest = attributes.get(MANIFEST_ATTR) if isinstance(attributes, dict) else None
     if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
         return None
     return manifest
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _error_text(err: BaseException, limit: int = 200) -> str:
+    """``Type: message`` on one line (zarr and numcodecs messages may span lines), at most ~limit chars."""
+    text = " ".join(str(err).split())
+    if len(text) > limit:
+        text = text[: limit - 3] + "..."
+    return f"{type(err).__name__}: {text}" if text else type(err).__name__
+
+
+def _check_root_json(path: Path) -> None:
+    """StoreError if the root zarr.json exists but is not a JSON object (zarr would fail obscurely)."""
+    meta = path / "zarr.json"
+    if not meta.is_file():
+        return  # zarr.open_group reports "not a group here"
+    try:
+        root = json.loads(meta.read_bytes())
+    except (OSError, ValueError) as err:
+        raise StoreError(f"{path} is not a Zarr v3 group (zarr.json is not readable JSON: {_error_text(err)})") from err
+    if not isinstance(root, dict):
+        raise StoreError(
+            f"{path} is not a Zarr v3 group (zarr.json holds a JSON {_json_kind(root)}, not an object)"
+        )
+
+
+def _json_kind(value: Any) -> str:
+    if isinstance(value, dict):
+        return "object"
+    if isinstance(value, list):
+        return "list"
+    if isinstance(value, str):
+        return "string"
+    if isinstance(value, bool) or value is None:
+        return "literal"
+    if isinstance(value, int | float):
+        return "number"
+    return type(value).__name__
+
+
+def _manifest_problems(m: dict[str, Any]) -> list[str]:
+    """The manifest tables have the shapes that readers rely on (cheap: the manifest only).
+
+    agents: {name: {"dof": int >= 1, ...}} (codes index its key order); objects: [{"name": str, ...}];
+    actions, outcomes: [str]; effect (if present): {...}; tuple_by (if present): [str].
+    """
+    problems: list[str] = []
+    for key in TABLE_KEYS:
+        if key not in m:
+            problems.append(f"manifest lacks {key!r}")
+    agents = m.get("agents")
+    if "agents" in m:
+        if not isinstance(agents, dict):
+            problems.append(
+                f"manifest agents is a JSON {_json_kind(agents)}, expected an object name -> {{dof, joints, ...}}"
+            )
+        else:
+            arrays = m.get("arrays") if isinstance(m.get("arrays"), dict) else {}
+            for name, entry in agents.items():
+                if not isinstance(entry, dict) or not _is_int(entry.get("dof")) or entry["dof"] < 1:
+                    dof = entry.get("dof") if isinstance(entry, dict) else None
+                    problems.append(f"manifest agents[{name!r}] has no positive integer dof (got {dof!r})")
+                    continue
+                spec = arrays.get(f"joints/{name}")
+                shape = spec.get("shape") if isinstance(spec, dict) else None
+                if isinstance(shape, list) and shape and shape[-1] != entry["dof"]:
+                    problems.append(
+                        f"manifest agents[{name!r}] has dof {entry['dof']}, array joints/{name} has {shape[-1]} columns"
+                    )
+    objects = m.get("objects")
+    if "objects" in m:
+        if not isinstance(objects, list):
+            problems.append(f"manifest objects is a JSON {_json_kind(objects)}, expected a list of {{name, ...}}")
+        else:
+            bad = [i for i, obj in enumerate(objects) if not isinstance(obj, dict) or not isinstance(obj.get("name"), str)]
+            if bad:
+                problems.append(f"manifest objects[{bad[0]}] is not an object with a string name")
+    for key in ("actions", "outcomes"):
+        table = m.get(key)
+        if key in m and (not isinstance(table, list) or not all(isinstance(x, str) for x in table)):
+            problems.append(f"manifest {key} is not a list of names")
+    if "effect" in m and not isinstance(m["effect"], dict):
+        problems.append(f"manifest effect is a JSON {_json_kind(m['effect'])}, expected an object {{name, units, dim}}")
+    elif "effect" in m and "dim" in m["effect"] and not (_is_int(m["effect"]["dim"]) and m["effect"]["dim"] >= 1):
+        problems.append(f"manifest effect dim is {m['effect']['dim']!r}, expected a positive integer")
+    if "T" in m and not (_is_int(m["T"]) and m["T"] >= 1):
+        problems.append(f"manifest T is {m['T']!r}, expected a positive integer (time points per trajectory)")
+    size = m.get("image_size")
+    if "image_size" in m and not (isinstance(size, list) and len(size) == 2 and all(_is_int(v) and v >= 1 for v in size)):
+        problems.append(f"manifest image_size is {size!r}, expected [H, W] of positive integers")
+    if "tuple_by" in m and (not isinstance(m["tuple_by"], list) or not all(isinstance(x, str) for x in m["tuple_by"])):
+        problems.append("manifest tuple_by is not a list of key names")
+    return problems
+
+
+def _array_metadata(name: str, spec: ArraySpec, manifest: dict[str, Any]) -> tuple[dict[str, Any], tuple[str, ...]]:
+    """(attributes, dimension_names) of one array, per the schema in the module doc."""
+    ndim = len(spec.shape)
+    dims: tuple[str, ...] = ("rollout", *(f"axis{i}" for i in range(1, ndim + 1)))
+    attrs: dict[str, Any] = {"affcli_schema": ARRAY_SCHEMA}
+    agents = manifest.get("agents") if isinstance(manifest.get("agents"), dict) else {}
+    tuple_by = manifest.get("tuple_by") if isinstance(manifest.get("tuple_by"), list) else []
+    table = CODE_TABLES.get(name)
+    if table is None and name in tuple_by and isinstance(manifest.get(f"{name}s"), list):
+        table = f"{name}s"  # a scenario's task code, e.g. roll's direction -> manifest["directions"]
+    if table is not None:
+        if ndim == 0:
+            dims = ("rollout",)
+        order = " (the order of its keys)" if table == "agents" else ""
+        attrs.update(
+            description=f"per-rollout {name} code: index into the manifest table {table!r}{order}, "
+            f"root attribute {MANIFEST_ATTR}.{table}",
+            units=f"code into manifest {table}",
+            code_table=table,
+        )
+    elif name == "seed" and ndim == 0:
+        attrs["description"] = "per-rollout RNG seed (derived from the manifest seed and the row index)"
+    elif name == "effect" and ndim == 2:
+        dims = ("rollout", "time", "effect_dim")
+        info = manifest.get("effect") if isinstance(manifest.get("effect"), dict) else {}
+        effect_name = info.get("name") if isinstance(info.get("name"), str) else "effect"
+        attrs["description"] = (
+            f"effect trajectory {effect_name!r}: {spec.shape[0]} samples evenly spread over each rollout "
+            f"(normalised time 0..1), {spec.shape[1]} components"
+        )
+        attrs["effect_name"] = effect_name
+        if isinstance(info.get("units"), str):
+            attrs["units"] = info["units"]
+    elif name == "depth" and ndim == 2:
+        dims = ("rollout", "y", "x")
+        attrs.update(
+            description="depth image of the scene before the action, metres along the camera's optical axis "
+            "(rendered without the robot)",
+            units="m",
+        )
+    elif name.startswith("joints/") and ndim == 2:
+        dims = ("rollout", "time", "joint")
+        agent = name.removeprefix("joints/")
+        dof = spec.shape[1]
+        entry = agents.get(agent) if isinstance(agents.get(agent), dict) else {}
+        names = entry.get("joints")
+        if not (isinstance(names, list) and len(names) == dof and all(isinstance(n, str) for n in names)):
+            # affcli's convention (sim/robots.py): arm joints, then the gripper closure
+            names = [*(f"joint{i}" for i in range(dof - 1)), "gripper_closure"][:dof]
+        # every affcli arm joint is revolute (rad); the closure is a fraction (0 open .. 1 closed)
+        units = ["1" if n == "gripper_closure" else "rad" for n in names]
+        closure = " and the gripper closure (0 open .. 1 commanded fully closed)" if "1" in units else ""
+        attrs.update(
+            description=(
+                f"action trajectory of {agent}: {spec.shape[0]} samples evenly spread over each rollout "
+                f"(normalised time 0..1) of the measured arm joint angles (rad){closure}, one column each "
+                f"(see column_names)"
+            ),
+            units="mixed" if len(set(units)) > 1 else units[0] if units else "rad",
+            column_names=list(names),
+            column_units=units,
+            agent=agent,
+        )
+        if agent in agents:
+            code = list(agents).index(agent)
+            attrs.update(
+                agent_code=code,
+                padding=f"rows whose rollouts/agent != {code} are zero padding (another agent acted)",
+            )
+    else:
+        scenario = manifest.get("scenario")
+        attrs["description"] = f"scenario-specific per-rollout array {name!r} (scenario {scenario!r})"
+    return attrs, dims
 
 
 def _check_writable(path: Path) -> None:

@@ -57,14 +57,35 @@ def load_rollouts(path: str | Path) -> Rollouts:
         raise StoreError(f"{store.path} is not complete (status {store.manifest.get('status')!r}); "
                          "re-run its collect command to finish it")
     manifest = store.manifest
-    agents = list(manifest["agents"])
+    agents = list(manifest["agents"])  # open() checked that the tables have the right shapes
+    needed = [*ROW_KEYS, "effect", "depth", *(f"joints/{a}" for a in agents)]
+    missing = [name for name in needed if name not in store.specs]
+    if missing:
+        raise StoreError(f"{store.path} is not a rollout dataset: it lacks the arrays {missing}")
     try:
-        arrays = {name: store.read(name) for name in store.specs}
-    except Exception as err:  # a chunk that went missing or is unreadable
-        raise StoreError(f"{store.path}: cannot read its arrays ({err}); run `affcli dataset validate`") from None
+        arrays = {name: store.read(name) for name in store.specs}  # StoreError if a chunk is damaged
+    except StoreError:
+        raise
+    except Exception as err:  # anything else zarr may raise for a damaged store
+        raise StoreError(
+            f"{store.path}: cannot read its arrays ({type(err).__name__}: {' '.join(str(err).split())}); "
+            f"run `affcli dataset validate {store.path}`"
+        ) from None
+    validate = f"run `affcli dataset validate {store.path}`"
     for name, a in arrays.items():
         if a.dtype.kind == "f" and not np.isfinite(a).all():
-            raise StoreError(f"{store.path}: array {name} holds NaN or inf values")
+            raise StoreError(f"{store.path}: array {name} holds NaN or inf values; {validate}")
+    if arrays["depth"].size and arrays["depth"].min() < 0:
+        raise StoreError(f"{store.path}: array depth holds negative values (metres from the camera); {validate}")
+    sizes = {"agent": len(agents), "action": len(manifest["actions"]),
+             "object": len(manifest["objects"]), "outcome": len(manifest["outcomes"])}
+    for name, size in sizes.items():
+        codes = arrays[name]
+        if codes.size and (codes.min() < 0 or codes.max() >= size):
+            raise StoreError(
+                f"{store.path}: array {name} holds codes {int(codes.min())}..{int(codes.max())}, "
+                f"the manifest table has {size} entries; {validate}"
+            )
     known = {"seed", "effect", "depth", *ROW_KEYS, *(f"joints/{a}" for a in agents)}
     return Rollouts(
         path=store.path, manifest=manifest, agents=agents,

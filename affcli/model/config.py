@@ -88,6 +88,7 @@ class TrainConfig:
     # (a sample that would keep none keeps one at random), so every non-empty subset is seen
     eval_every: int = 250  # steps between held-out evaluations (progress line + metrics.jsonl)
     checkpoint_every: int = 1000  # steps between checkpoints (one is always written at the end)
+    checkpoint_seconds: float = 300.0  # and one after this much wall-clock time since the last (and on Ctrl-C)
     latents_every: int = 100  # steps between dumps of every training tuple's latent (0 = never)
     seed: int = 0
     device: str = "auto"  # auto = cuda when available, else cpu
@@ -97,8 +98,10 @@ class TrainConfig:
         for name in ("steps", "batch_size", "max_obs", "n_targets", "eval_every", "checkpoint_every"):
             if int(getattr(self, name)) < 1:
                 raise ConfigError(f"train.{name} must be ≥ 1, got {getattr(self, name)}")
-        if self.latents_every < 0 or self.threads < 0:
-            raise ConfigError("train.latents_every and train.threads must be ≥ 0")
+        if self.latents_every < 0 or self.threads < 0 or self.seed < 0:
+            raise ConfigError("train.latents_every, train.threads and train.seed must be ≥ 0")
+        if not self.checkpoint_seconds > 0:
+            raise ConfigError(f"train.checkpoint_seconds must be > 0, got {self.checkpoint_seconds}")
         if not 0 < self.lr < 1:
             raise ConfigError(f"train.lr must be in (0, 1), got {self.lr}")
         if not 0 < self.keep_prob <= 1:
@@ -110,14 +113,43 @@ class TrainConfig:
 
 def from_dict(cls, obj: dict, where: str):
     """A dataclass from a dict, refusing unknown keys (a typo must not be silently ignored)."""
+    if not isinstance(obj, dict):
+        raise ConfigError(f"{where}: expected a table of settings, got {type(obj).__name__}")
     names = {f.name for f in fields(cls)}
     unknown = sorted(set(obj) - names)
     if unknown:
         raise ConfigError(f"{where}: unknown keys {unknown} (known: {sorted(names)})")
+    defaults = {f.name: f.default for f in fields(cls)}
+    for key, value in obj.items():
+        _check_type(where, key, value, defaults[key])
     try:
-        return cls(**obj)
+        return cls(**{k: tuple(v) if isinstance(defaults[k], tuple) else v for k, v in obj.items()})
     except TypeError as err:
         raise ConfigError(f"{where}: {err}") from None
+
+
+def _check_type(where: str, key: str, value, default) -> None:
+    """A setting must have its default's type (an int is fine for a float; a bool is never a number)."""
+    import math
+
+    if isinstance(default, bool):
+        ok = isinstance(value, bool)
+    elif isinstance(default, int):
+        ok = isinstance(value, int) and not isinstance(value, bool)
+    elif isinstance(default, float):
+        ok = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+    elif isinstance(default, str):
+        ok = isinstance(value, str)
+    elif isinstance(default, tuple):
+        ok = (isinstance(value, list | tuple) and len(value) == len(default)
+              and all(isinstance(v, int) and not isinstance(v, bool) for v in value))
+    else:
+        ok = True
+    if not ok:
+        want = ("a list of %d integers" % len(default) if isinstance(default, tuple)
+                else "a finite number" if isinstance(default, float) else "true or false" if isinstance(default, bool)
+                else "an integer" if isinstance(default, int) else "a string")
+        raise ConfigError(f"{where}: {key} must be {want}, got {value!r}")
 
 
 def load_config_file(path: Path | None) -> tuple[ModelConfig, TrainConfig]:
@@ -128,6 +160,8 @@ def load_config_file(path: Path | None) -> tuple[ModelConfig, TrainConfig]:
         data = tomllib.loads(Path(path).read_text())
     except FileNotFoundError:
         raise ConfigError(f"config file {path} does not exist") from None
+    except IsADirectoryError:
+        raise ConfigError(f"config file {path} is a folder, not a TOML file") from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
         raise ConfigError(f"config file {path} is not valid TOML: {err}") from None
     unknown = sorted(set(data) - {"model", "train"})

@@ -26,6 +26,44 @@ class CameraConfig:
         return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
 
 
+# -- config checking (pure geometry, no rendering) ---------------------------------------------------
+def _axes(cam: CameraConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(forward, right, up) unit vectors of the view, as PyBullet's computeViewMatrix builds them."""
+    f = np.asarray(cam.target, dtype=float) - np.asarray(cam.eye, dtype=float)
+    f = f / np.linalg.norm(f)
+    s = np.cross(f, np.asarray(cam.up, dtype=float))
+    s = s / np.linalg.norm(s)
+    return f, s, np.cross(s, f)
+
+
+def camera_problem(cam: CameraConfig) -> str | None:
+    """Why this camera cannot render a meaningful depth image (None: it can): clipping planes out of
+    order, no view direction, an `up` along the view axis, a field of view outside (0, 180)."""
+    if not 0.0 < cam.near < cam.far:
+        return f"near ({cam.near}) and far ({cam.far}) must satisfy 0 < near < far"
+    if not 0.0 < cam.fov_deg < 180.0:
+        return f"fov_deg must be in (0, 180), got {cam.fov_deg}"
+    view = np.asarray(cam.target, dtype=float) - np.asarray(cam.eye, dtype=float)
+    if np.linalg.norm(view) < 1e-6:
+        return f"eye and target must differ, both are {list(cam.eye)}"
+    up = np.asarray(cam.up, dtype=float)
+    if np.linalg.norm(up) < 1e-9 or np.linalg.norm(np.cross(view / np.linalg.norm(view), up)) < 1e-6 * np.linalg.norm(up):
+        return f"up {list(cam.up)} must be a non-zero direction not along the view axis (eye -> target)"
+    return None
+
+
+def view_of(cam: CameraConfig, point) -> tuple[float, bool]:
+    """(depth of `point` along the optical axis in m, whether it lies inside the field of view).
+    The camera must be valid (camera_problem(cam) is None)."""
+    f, s, u = _axes(cam)
+    d = np.asarray(point, dtype=float) - np.asarray(cam.eye, dtype=float)
+    z, x, y = float(d @ f), float(d @ s), float(d @ u)
+    h, w = cam.size
+    t = np.tan(np.radians(cam.fov_deg) / 2.0)
+    inside = z > 0 and abs(y) <= z * t * (1 + 1e-9) and abs(x) <= z * t * w / h * (1 + 1e-9)
+    return z, bool(inside)
+
+
 def render_depth(world, cam: CameraConfig) -> np.ndarray:
     """Depth image (H, W) float32 in metres, measured along the optical axis (z-buffer linearised)."""
     p = world.p

@@ -24,17 +24,33 @@ _REQUIRED = {"box": ("size",), "cylinder": ("radius", "length"), "sphere": ("rad
              "plate": ("opening", "width", "depth")}
 
 
-def check_object(obj: dict) -> None:
+def check_object(obj: dict, where: str | None = None) -> None:
+    """ConfigError unless `obj` describes a buildable object: a known shape with exactly that shape's
+    size parameters (positive, in metres, < 2 m; a plate's opening narrower than its width), and
+    material / pose keys (density, mass, friction, ..., lying only for a cylinder) of the right type
+    and range (affcli.sim.scenarios.common.OBJECT_KEYS). Other keys (scenario tags) are the scenario
+    schema's business. `where` prefixes the messages (default "object 'NAME' ")."""
+    from affcli.sim.scenarios.common import OBJECT_KEYS, check_value
+
+    if not isinstance(obj, dict):
+        raise ConfigError(f"{where or 'object '}must be a table, got {obj!r}")
+    where = where if where is not None else f"object {obj.get('name')!r} "
     shape = obj.get("shape")
     if shape not in SHAPES:
-        raise ConfigError(f"object {obj.get('name')!r}: unknown shape {shape!r} (one of {', '.join(SHAPES)})")
+        raise ConfigError(f"{where}has unknown shape {shape!r} (one of {', '.join(SHAPES)})")
     for key in _REQUIRED[shape]:
         if key not in obj:
-            raise ConfigError(f"object {obj.get('name')!r}: shape {shape} needs {key!r}")
-    vals = [obj[k] for k in _REQUIRED[shape]]
-    flat = [v for x in vals for v in (x if isinstance(x, (list, tuple)) else [x])]
-    if not all(isinstance(v, (int, float)) and 0 < v < 2 for v in flat):
-        raise ConfigError(f"object {obj.get('name')!r}: sizes must be positive numbers in metres, got {vals}")
+            raise ConfigError(f"{where}lacks {key!r}: shape {shape} needs {', '.join(_REQUIRED[shape])}")
+    for key in sorted({k for ks in _REQUIRED.values() for k in ks} - set(_REQUIRED[shape])):
+        if key in obj:
+            raise ConfigError(f"{where}has {key!r}, which a {shape} does not have (it needs {', '.join(_REQUIRED[shape])})")
+    for key, spec in OBJECT_KEYS.items():
+        if key in obj:
+            check_value(obj[key], spec, f"{where}{key}")
+    if obj.get("lying", False) and shape != "cylinder":
+        raise ConfigError(f"{where}lying = true applies to cylinders only, not a {shape}")
+    if shape == "plate" and obj["opening"] >= obj["width"]:
+        raise ConfigError(f"{where}opening ({obj['opening']}) must be smaller than width ({obj['width']})")
 
 
 def volume(obj: dict) -> float:

@@ -1,7 +1,8 @@
 """Scenario registry: each experiment of the paper is one module with a data file beside it.
 
 A scenario module defines `OUTCOMES` (outcome names), `ACTIONS` (action names), `EFFECT` (name, units,
-dim), `check(cfg)` for its own config keys, `plan(cfg) -> list[dict]` (the rollouts to collect, in a
+dim), `SCHEMA` (its config keys beyond common.COMMON: key -> spec with type, range and meaning; see
+common.check_table), `check(cfg)` for cross-key checks once the schema holds, `plan(cfg) -> list[dict]` (the rollouts to collect, in a
 fixed order) and `run(world, cfg, item, rng, agents) -> Rollout` (one rollout, real physics; `agents`
 loads an AgentSpec into the world). Optional: `EXTRAS` {name: per-row shape} of scenario arrays,
 `TUPLE_BY` (the keys that form one affordance tuple, default object and outcome) and
@@ -32,14 +33,31 @@ def module(name: str) -> ModuleType:
 
 
 def load_config(name: str, path: str | Path | None = None) -> dict:
-    """The scenario's shipped config, or a user's TOML file (which must name the same scenario)."""
+    """The scenario's shipped config, or a user's TOML file (which must name the same scenario),
+    validated (check_config): unknown keys, wrong types and out-of-range values are a ConfigError."""
     src = Path(path) if path is not None else _DIR / f"{name}.toml"
     if path is not None and not src.is_file():
-        raise ConfigError(f"config file {src} does not exist")
+        raise ConfigError(f"config file {src} " + ("is a folder, not a TOML file" if src.is_dir() else "does not exist"))
     try:
         cfg = tomllib.loads(src.read_text())
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
         raise ConfigError(f"config {src}: not valid TOML: {err}") from None
     if cfg.get("scenario") != name:
         raise ConfigError(f"config {src} is for scenario {cfg.get('scenario')!r}, not {name!r}")
+    try:
+        check_config(name, cfg)
+    except ConfigError as err:
+        raise ConfigError(f"{err} (in {src})" if path is not None else str(err)) from None
     return cfg
+
+
+def check_config(name: str, cfg: dict) -> None:
+    """Validate an already loaded config of scenario `name` (a TOML file's, or a dataset manifest's
+    `config`, i.e. after collect's overrides): ConfigError "NAME config: KEY problem" on the first
+    problem. Every shipped config passes unchanged."""
+    from affcli.sim.scenarios.common import check_common
+
+    mod = module(name)
+    if not isinstance(cfg, dict):
+        raise ConfigError(f"{name} config: must be a table, got {type(cfg).__name__}")
+    check_common(cfg, mod)

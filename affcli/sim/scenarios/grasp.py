@@ -5,11 +5,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from affcli.errors import ConfigError
 from affcli.sim.camera import render_depth
 from affcli.sim.objects import create_object
 from affcli.sim.robots import down_quat, get_agent
-from affcli.sim.scenarios.common import Rollout, camera, object_start
+from affcli.sim.scenarios.common import (AGENT_NAMES, MATERIAL, MOTION_S, WAIT_S, Fail, List, Num, Rollout, Str, Table,
+                                         Tables, camera, noise, object_schema, object_start, optional)
 
 OUTCOMES = ["not_lifted", "lifted"]
 ACTIONS = ["grasp"]
@@ -17,16 +17,43 @@ EFFECT = {"name": "object_displacement", "units": "m", "dim": 3}
 EXTRAS = {"object_pose": (4,)}  # object start (x, y, z, yaw)
 
 
+# the config's keys (common.COMMON adds scenario, agents, rollouts_per_object, T, image_size, camera):
+# key -> (type, range, meaning); see common.Num for the interval notation
+SCHEMA = {
+    "noise": noise(),
+    "motion": Table({
+        "approach": Num(MOTION_S, "s, home -> above the object"),
+        "descend": Num(MOTION_S, "s, down to the grasp height"),
+        "close": Num(MOTION_S, "s, closing the hand"),
+        "lift": Num(MOTION_S, "s, lifting"),
+        "hold": Num(WAIT_S, "s, holding still after the lift"),
+        "clearance": Num("(0, 1]", "m, pre-grasp TCP height above the object's top"),
+        "lift_height": Num("(0, 1]", "m, how far the TCP rises after closing"),
+        "lifted_threshold": Num("(0, 1]", "m, object rise that counts as lifted (< lift_height)"),
+    }),
+    "agent_params": Tables(Table({
+        "tcp_height": Num("[-0.05, 0.5]", "m, TCP height above the table when closing (below every object's top)"),
+    }), AGENT_NAMES, "one [agent_params.NAME] per agent"),
+    "objects": object_schema(("box",), MATERIAL + ("yaw_noise",), graspable=optional(List(
+        Str(choices=AGENT_NAMES, noun="agent"), doc="agents expected to lift it (documentation and tests)", unique=True))),
+}
+
+
 def check(cfg: dict) -> None:
-    for key in ("noise", "motion", "agent_params"):
-        if key not in cfg:
-            raise ConfigError(f"grasp config lacks [{key}]")
+    """Cross-key checks (after SCHEMA): every agent has its grasp height, below every object's top (a
+    hand closing above an object grasps air), and a lift that can reach the lifted threshold."""
+    m = cfg["motion"]
+    if m["lifted_threshold"] >= m["lift_height"]:
+        raise Fail("[motion]", f"lifted_threshold ({m['lifted_threshold']}) must be below lift_height ({m['lift_height']}), "
+                   "or no grasp counts as lifted")
     for a in cfg["agents"]:
-        if "tcp_height" not in cfg["agent_params"].get(a, {}):
-            raise ConfigError(f"grasp config lacks [agent_params.{a}] tcp_height")
-    for o in cfg["objects"]:
-        if o["shape"] != "box":
-            raise ConfigError(f"grasp objects are cuboids; {o['name']!r} is a {o['shape']}")
+        if a not in cfg["agent_params"]:
+            raise Fail("", f"lacks [agent_params.{a}] tcp_height")
+        h = cfg["agent_params"][a]["tcp_height"]
+        for o in cfg["objects"]:
+            if h >= o["size"][2]:
+                raise Fail(f"[agent_params.{a}]", f"tcp_height ({h}) must be below the top of [[objects]] {o['name']!r} "
+                           f"({o['size'][2]} m): the hand would close above it")
 
 
 def plan(cfg: dict) -> list[dict]:

@@ -5,11 +5,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from affcli.errors import ConfigError
 from affcli.sim.camera import render_depth
 from affcli.sim.objects import create_object
 from affcli.sim.robots import down_quat, get_agent, with_tool
-from affcli.sim.scenarios.common import Rollout, camera
+from affcli.sim.scenarios.common import (MOTION_S, WAIT_S, Bool, Fail, List, Num, Rollout, Str, Table, camera, noise,
+                                         object_schema, optional)
 from affcli.sim.urdf import ExtraLink
 
 OUTCOMES = ["not_inserted", "inserted"]
@@ -18,15 +18,49 @@ EFFECT = {"name": "wrist_force", "units": "N", "dim": 3}
 EXTRAS = {"object_pose": (4,), "tip_depth": (1,)}  # plate (x, y, z, yaw); lowest rod tip height (m)
 
 
+# the config's keys (common.COMMON adds scenario, rollouts_per_object, T, image_size, camera): key ->
+# (type, range, meaning); see common.Num for the interval notation
+SCHEMA = {
+    "agents": List(Str(choices=("ur10",)), 1, "a UR10 experiment: the UR10 holds the rod"),
+    "rod": Table({
+        "side": Num("(0, 0.2]", "m, square cross-section"),
+        "length": Num("(0, 1]", "m, from the palm's mounting face (> [motion] inserted_depth)"),
+        "mass": Num("(0, 20]", "kg (the UR10's payload is 10 kg)"),
+        "contact_stiffness": Num("(0, 1e9]", "N/m at the rod's contacts"),
+        "contact_damping": Num("(0, 1e8]", "N s/m"),
+    }),
+    "noise": noise(aim=Num("[0, 0.05]", "m, robot aiming error (uniform in ±aim)")),
+    "motion": Table({
+        "approach": Num(MOTION_S, "s, to the start of the descent"),
+        "descend": Num(MOTION_S, "s, constant-duration descent"),
+        "hold": Num(WAIT_S, "s, after the descent"),
+        "start_height": Num("(0, 1]", "m, rod tip above the table at the descent's start (above every plate's top)"),
+        "end_height": Num("[-0.1, 1]", "m, commanded tip height at the end (< start_height, below plate top - inserted_depth)"),
+        "force_limit": Num("(0, 1000]", "N, guarded stop"),
+        "inserted_depth": Num("(0, 1]", "m, tip below the plate's top that counts as inserted (< every plate's depth)"),
+    }),
+    "objects": object_schema(("plate",), ("friction", "color"),
+                             insertable=optional(Bool("expected class (documentation and tests)"))),
+}
+
+
 def check(cfg: dict) -> None:
-    for key in ("rod", "noise", "motion"):
-        if key not in cfg:
-            raise ConfigError(f"insert config lacks [{key}]")
-    if cfg["agents"] != ["ur10"]:
-        raise ConfigError(f"insert is a UR10 experiment; agents must be ['ur10'], got {cfg['agents']}")
+    """Cross-key checks (after SCHEMA): the descent starts above every plate and goes down far enough
+    that an insertion can be told from a stop on the plate's top."""
+    m, rod = cfg["motion"], cfg["rod"]
+    if m["end_height"] >= m["start_height"]:
+        raise Fail("[motion]", f"end_height ({m['end_height']}) must be below start_height ({m['start_height']}): the rod descends")
+    if rod["length"] <= m["inserted_depth"]:
+        raise Fail("[rod]", f"length ({rod['length']}) must exceed [motion] inserted_depth ({m['inserted_depth']})")
     for o in cfg["objects"]:
-        if o["shape"] != "plate":
-            raise ConfigError(f"insert objects are plates with an opening; {o['name']!r} is a {o['shape']}")
+        where, top = f"[[objects]] {o['name']!r}", o["depth"]
+        if top >= m["start_height"]:
+            raise Fail(where, f"depth ({top}) must be below [motion] start_height ({m['start_height']}): the rod starts above the plate")
+        if m["inserted_depth"] >= top:
+            raise Fail(where, f"depth ({top}) must exceed [motion] inserted_depth ({m['inserted_depth']}), or nothing counts as inserted")
+        if m["end_height"] >= top - m["inserted_depth"]:
+            raise Fail("[motion]", f"end_height ({m['end_height']}) must be below {o['name']!r}'s top minus inserted_depth "
+                       f"({top - m['inserted_depth']:.4g} m), or the descent can never insert")
 
 
 def plan(cfg: dict) -> list[dict]:

@@ -32,11 +32,12 @@ from functools import partial
 
 import numpy as np
 
-from affcli.errors import ConfigError
 from affcli.sim.camera import render_depth
 from affcli.sim.objects import rest_height
 from affcli.sim.robots import get_agent
-from affcli.sim.scenarios.common import Rollout, camera, object_start, place_object, require
+from affcli.sim.scenarios.common import (MATERIAL, MOTION_S, PLACE, POSE, WAIT_S, Bool, Fail, Int, List, Num, Rollout, Str,
+                                         Table, camera, check_on_table, noise, object_reach, object_schema, object_start,
+                                         optional, place_object, place_xy)
 from affcli.sim.scenarios.pushing import MotionRecorder, approach, checked_move, half_extent, hand_quat, recorded_rollout
 
 OUTCOMES = ["missed", "reached"]
@@ -54,36 +55,62 @@ OBJECT_ACTIONS = ("push", "strike")
 _calibrations: dict[str, np.ndarray] = {}  # per-process cache of pure functions of the config
 
 
+# the config's keys (common.COMMON adds scenario, rollouts_per_object, T, image_size, camera): key ->
+# (type, range, meaning); see common.Num for the interval notation
+SCHEMA = {
+    "agents": List(Str(choices=("xarm7",)), 1, "an xArm 7 experiment"),
+    "demos": Bool("true: experimenter pushes, no robot (--demos)"),
+    "place": PLACE,
+    "noise": noise(),
+    "targets": Table({
+        "distance": List(Num("(0, 1]"), 2, "m, [low, high] of the uniform target distance", order="<="),
+        "heading_deg": List(Num("[-180, 180]"), 2, "deg, [low, high] of the uniform target heading (0 = +x)", order="<="),
+        "holdout_every": Int("[0, 1000000]", "every n-th rollout of each object is split test (0: none)"),
+    }),
+    "motion": Table({
+        "approach": Num(MOTION_S, "s, home -> above the pre-push point"),
+        "descend": Num(MOTION_S, "s, down to the push height"),
+        "approach_height": Num("(0, 1.5]", "m, TCP height above the pre-push point (above [hand] height)"),
+        "standoff": Num("[0, 0.5]", "m, push: gap between the fingers and the object before the push"),
+        "push_speed": Num("(0, 5]", "m/s, push: mean speed"),
+        "push_min": Num(MOTION_S, "s, push: shortest duration"),
+        "stroke": Num("(0, 0.5]", "m, strike: stroke length (> strike_gap)"),
+        "strike_gap": Num("[0, 0.5]", "m, strike: gap between the fingers and the object at the stroke's start"),
+        "wait": Num(WAIT_S, "s, after the action"),
+        "reach_tolerance": Num("(0, 1]", "m, final distance from the target that counts as reached"),
+        "calibration_strokes": List(Num("(0, 10]"), (2, None), "s, stroke durations of the calibration strikes", order="<"),
+        "calibration_headings": Int("[1, 100]", "headings over the target sector the calibration strikes at"),
+    }),
+    "hand": Table({
+        "closure": Num("[0, 1]", "gripper closure: 0 open, 1 closed"),
+        "height": Num("[-0.2, 0.5]", "m, TCP height during the push"),
+        "reach": Num("[-0.5, 0.5]", "m, the fingers' front face ahead of the TCP"),
+    }),
+    "experimenter": Table({
+        "kp": Num("(0, 1e5]", "1/s^2, position gain of the guiding force (per kg)"),
+        "kd": Num("[0, 1e4]", "1/s, velocity gain"),
+        "flick_length": Num("(0, 0.5]", "m over which a rollable object is accelerated before release"),
+        "calibration_speeds": List(Num("(0, 10]"), (2, None), "m/s, release speeds of the calibration flicks", order="<"),
+    }),
+    "objects": object_schema(("box", "cylinder", "sphere", "cone"), MATERIAL + POSE,
+                             action=Str(choices=OBJECT_ACTIONS, noun="object action"),
+                             face_target=optional(Bool("the object turns with the target heading"))),
+}
+
+
 def check(cfg: dict) -> None:
-    require(cfg, "move", None, ("demos", "place", "noise", "targets", "motion", "hand", "experimenter"))
-    require(cfg, "move", "motion", ("approach", "descend", "approach_height", "standoff", "push_speed", "push_min",
-                                    "stroke", "strike_gap", "wait", "reach_tolerance", "calibration_strokes",
-                                    "calibration_headings"))
-    require(cfg, "move", "targets", ("distance", "heading_deg", "holdout_every"))
-    require(cfg, "move", "hand", ("closure", "height", "reach"))
-    require(cfg, "move", "experimenter", ("kp", "kd", "flick_length", "calibration_speeds"))
-    m, e = cfg["motion"], cfg["experimenter"]
-    if not (isinstance(m["calibration_headings"], int) and m["calibration_headings"] >= 1):
-        raise ConfigError(f"move [motion] calibration_headings must be a positive integer, got {m['calibration_headings']!r}")
-    for name, values in (("[motion] calibration_strokes", m["calibration_strokes"]), ("[experimenter] calibration_speeds", e["calibration_speeds"])):
-        if not (isinstance(values, list) and len(values) >= 2 and all(isinstance(v, (int, float)) and v > 0 for v in values)):
-            raise ConfigError(f"move {name} must list at least two positive numbers, got {values!r}")
-    if cfg["agents"] != ["xarm7"]:
-        raise ConfigError(f"move is an xArm 7 experiment; agents must be ['xarm7'], got {cfg['agents']}")
-    if not isinstance(cfg["demos"], bool):
-        raise ConfigError(f"move 'demos' must be true or false, got {cfg['demos']!r}")
+    """Cross-key checks (after SCHEMA): the descent goes down to the push height, a strike reaches the
+    object, and every target (and the object on it) stays on the table."""
+    m, h, t = cfg["motion"], cfg["hand"], cfg["targets"]
+    if h["height"] >= m["approach_height"]:
+        raise Fail("[hand]", f"height ({h['height']}) must be below [motion] approach_height ({m['approach_height']}): "
+                   "the hand descends to the push")
+    if m["strike_gap"] >= m["stroke"]:
+        raise Fail("[motion]", f"strike_gap ({m['strike_gap']}) must be shorter than stroke ({m['stroke']}), "
+                   "or a strike never touches the object")
     for o in cfg["objects"]:
-        if o.get("action") not in OBJECT_ACTIONS:
-            raise ConfigError(f"move object {o['name']!r}: action must be one of {OBJECT_ACTIONS}, got {o.get('action')!r}")
-    t = cfg["targets"]
-    for key in ("distance", "heading_deg"):
-        v = t.get(key)
-        if not (isinstance(v, list) and len(v) == 2 and v[0] <= v[1]):
-            raise ConfigError(f"move [targets] {key} must be [low, high], got {v!r}")
-    if t["distance"][0] <= 0:
-        raise ConfigError("move [targets] distance must be positive")
-    if not (isinstance(t["holdout_every"], int) and t["holdout_every"] >= 0):
-        raise ConfigError(f"move [targets] holdout_every must be an integer >= 0 (0: none), got {t['holdout_every']!r}")
+        reach = cfg["noise"]["xy"] + t["distance"][1] + object_reach(o)
+        check_on_table(cfg, f"[[objects]] {o['name']!r} at its farthest target ([targets] distance)", place_xy(cfg), reach)
 
 
 def plan(cfg: dict) -> list[dict]:

@@ -16,10 +16,10 @@ import math
 
 import numpy as np
 
-from affcli.errors import ConfigError
 from affcli.sim.camera import render_depth
 from affcli.sim.robots import get_agent
-from affcli.sim.scenarios.common import Rollout, camera, object_start, place_object, require
+from affcli.sim.scenarios.common import (AGENT_NAMES, MATERIAL, MOTION_S, PLACE, POSE, WAIT_S, Fail, List, Num, Rollout, Str,
+                                         Table, Tables, camera, noise, object_schema, object_start, optional, place_object)
 from affcli.sim.scenarios.pushing import POSES, approach, checked_move, half_extent, hand_quat, heading_of, recorded_rollout
 
 OUTCOMES = ["not_rolled", "rolled"]
@@ -40,27 +40,53 @@ EXTRAS = {
 TUPLE_BY = ("object", "outcome", "direction")
 
 
+# the config's keys (common.COMMON adds scenario, agents, rollouts_per_object, T, image_size, camera):
+# key -> (type, range, meaning); see common.Num for the interval notation
+SCHEMA = {
+    "directions": List(Str(choices=DIRECTIONS, noun="push direction"), (1, None), "pushes to collect", unique=True),
+    "place": PLACE,
+    "noise": noise(),
+    "motion": Table({
+        "ready": Num(MOTION_S, "s, home -> an action's ready pose"),
+        "approach": Num(MOTION_S, "s, home (or ready) -> above the pre-push point"),
+        "descend": Num(MOTION_S, "s, down to the push height"),
+        "push": Num(MOTION_S, "s, the push, rest to rest"),
+        "wait": Num(WAIT_S, "s, hand still after the push"),
+        "approach_height": Num("(0, 1.5]", "m, TCP height above the pre-push point (above every action's height)"),
+        "standoff": Num("[0, 0.5]", "m, gap between the pushing surface and the object before the push"),
+        "push_depth": Num("(0, 0.5]", "m, travel of the pushing surface past the object's starting rear face"),
+        "rolled_threshold": Num("(0, 1]", "m, travel after the last hand contact that counts as rolled"),
+    }),
+    "actions": Tables(Table({
+        "agent": Str(choices=AGENT_NAMES, noun="agent"),
+        "pose": Str(choices=POSES, noun="hand pose"),
+        "closure": Num("[0, 1]", "gripper closure: 0 open, 1 closed"),
+        "height": Num("[-0.2, 0.5]", "m, TCP height during the push (negative: the pushing surface lies above the TCP)"),
+        "reach": Num("[-0.5, 0.5]", "m, pushing surface ahead of the TCP along the push (negative: behind)"),
+        "yaw_offset_deg": Num("[-360, 360]", "deg, hand yaw relative to the push heading"),
+        "ready": optional(List(Num("[-2pi, 2pi]"), (1, None), "rad, one joint angle per arm joint of the agent")),
+    }), ACTIONS, "one [actions.NAME] per push", n=(1, None)),
+    "objects": object_schema(("box", "cylinder", "sphere", "cone"), MATERIAL + POSE,
+                             family=optional(Str("object family as the paper names it (e.g. cylinder)")),
+                             rolling=optional(List(Str(choices=DIRECTIONS, noun="push direction"),
+                                                   doc="directions it is expected to roll in (documentation and tests)", unique=True))),
+}
+
+
 def check(cfg: dict) -> None:
-    require(cfg, "roll", None, ("directions", "place", "noise", "motion", "actions"))
-    require(cfg, "roll", "motion", ("ready", "approach", "descend", "push", "wait", "approach_height",
-                                    "standoff", "push_depth", "rolled_threshold"))
-    dirs = cfg["directions"]
-    if not isinstance(dirs, list) or not dirs:
-        raise ConfigError(f"roll 'directions' must be a non-empty list of {', '.join(DIRECTIONS)}")
-    unknown = [d for d in dirs if d not in DIRECTIONS]
-    if unknown:
-        raise ConfigError(f"unknown push direction(s) {unknown}; directions are {', '.join(DIRECTIONS)}")
+    """Cross-key checks (after SCHEMA): every agent has an action, ready poses fit the agent's arm, and
+    the descent to each push height goes down."""
+    m = cfg["motion"]
     for name, act in cfg["actions"].items():
-        if name not in ACTIONS:
-            raise ConfigError(f"roll action {name!r} is not one of {', '.join(ACTIONS)}")
-        require(cfg["actions"], "roll", name, ("agent", "pose", "closure", "height", "reach", "yaw_offset_deg"))
         if "ready" in act and len(act["ready"]) != len(get_agent(act["agent"]).arm_joints):
-            raise ConfigError(f"[actions.{name}] ready must have one angle per arm joint of {act['agent']}")
-        if act["pose"] not in POSES:
-            raise ConfigError(f"[actions.{name}] pose must be one of {POSES}, got {act['pose']!r}")
+            raise Fail(f"[actions.{name}]", f"ready must have one angle per arm joint of {act['agent']} "
+                       f"({len(get_agent(act['agent']).arm_joints)}), got {len(act['ready'])}")
+        if act["height"] >= m["approach_height"]:
+            raise Fail(f"[actions.{name}]", f"height ({act['height']}) must be below [motion] approach_height "
+                       f"({m['approach_height']}): the hand descends to the push")
     for a in cfg["agents"]:
         if not _actions_of(cfg, a):
-            raise ConfigError(f"roll config has no [actions.*] for agent {a!r}")
+            raise Fail("", f"lacks an [actions.*] table for agent {a!r} (every agent needs one)")
 
 
 def _actions_of(cfg: dict, agent: str) -> list[str]:
