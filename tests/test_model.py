@@ -87,6 +87,12 @@ def test_resume_is_bit_for_bit(small_insert, tiny_config, tmp_path):
     opt_a = load_file(straight / "ckpt-00000040" / "optim.safetensors")
     opt_b = load_file(split / "ckpt-00000040" / "optim.safetensors")
     assert all(np.array_equal(opt_a[k], opt_b[k]) for k in opt_a)
+    # and what is computed from the evaluation sets: the stored ambiguity thresholds and the logged
+    # held-out errors (a resumed run once saw its evaluation sets in another order)
+    meta_a, meta_b = (json.loads((r / "ckpt-00000040" / "meta.json").read_text()) for r in (straight, split))
+    assert meta_a["ambiguity"] == meta_b["ambiguity"]
+    last_a, last_b = (json.loads((r / "metrics.jsonl").read_text().splitlines()[-1]) for r in (straight, split))
+    assert last_a["step"] == last_b["step"] == 40 and last_a["rms"] == last_b["rms"]
     # an existing run is never silently replaced
     proc = run_cli("train", str(small_insert), "--out", str(split), *common)
     assert proc.returncode == 2 and "--resume" in proc.stderr
