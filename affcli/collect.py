@@ -225,3 +225,6 @@ def _run_jobs(store, name, cfg, jobs, workers, progress, start, total) -> None:
             if pool is not None:
                 pool.terminate()
                 pool.join()
+            elif "world" in _W:  # the in-process worker: disconnect its PyBullet client
+                _W.pop("world").close()
+                _W.clear()

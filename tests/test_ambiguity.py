@@ -4,6 +4,9 @@ action is ambiguous, and the model must say so with a high predicted std and the
 import numpy as np
 
 from conftest import run_cli
+import pytest
+
+pytestmark = pytest.mark.heavy  # real collections / training runs: not in the fast tier
 
 CONFIG = """
 [model]

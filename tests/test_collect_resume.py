@@ -11,6 +11,9 @@ import numpy as np
 
 from affcli.data.store import DatasetStore
 from conftest import REPO, run_cli
+import pytest
+
+pytestmark = pytest.mark.heavy  # real collections / training runs: not in the fast tier
 
 
 def _committed(path) -> int:

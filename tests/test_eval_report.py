@@ -11,6 +11,8 @@ import torch
 from conftest import run_cli
 from test_model import TINY  # noqa: F401  (the tiny model config, as text)
 
+pytestmark = pytest.mark.heavy  # real collections / training runs: not in the fast tier
+
 STEPS = "60"
 
 

@@ -13,6 +13,8 @@ from conftest import run_cli
 from test_model import TINY  # the tiny model and train settings (threads = 1)
 from test_move import quick_config
 
+pytestmark = pytest.mark.heavy  # real collections / training runs: not in the fast tier
+
 
 @pytest.fixture(scope="module")
 def move_run(tmp_path_factory):

@@ -10,6 +10,8 @@ import pytest
 
 from conftest import run_cli
 
+pytestmark = pytest.mark.heavy  # real collections / training runs: not in the fast tier
+
 TINY = """
 [model]
 latent = 32

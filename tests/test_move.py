@@ -7,6 +7,8 @@ import pytest
 from affcli.data.store import DatasetStore
 from conftest import run_cli
 
+pytestmark = pytest.mark.heavy  # real collections / training runs: not in the fast tier
+
 
 def quick_config(root):
     """The shipped move config with a coarser strike/flick calibration (3 headings, 5 values instead

@@ -14,6 +14,8 @@ import pytest
 
 from conftest import REPO, TINY_MODEL, run_cli
 
+pytestmark = pytest.mark.heavy  # real collections / training runs: not in the fast tier
+
 TINY = TINY_MODEL + """
 [train]
 batch_size = 8

@@ -49,8 +49,8 @@ def test_grasp_lifts_small_box(world, name):
     assert len(agent.pad_contacts(body)) >= 2, f"{name}: fingers do not both touch the box"
     agent.move_to([0, 0, GRASP_TCP[name] + 0.2], quat, 1.2)
     agent.wait(0.4)
-    rise = p.getBasePositionAndOrientation(body)[0][2] - rest_height(box)
+    rise = p.getBasePositionAndOrientation(body, physicsClientId=world.cid)[0][2] - rest_height(box)
     assert rise > 0.15, f"{name}: box rose only {rise:.3f} m"
     # no constraint does the holding: the only link between hand and box is contact
-    assert p.getNumConstraints() == 0
+    assert p.getNumConstraints(physicsClientId=world.cid) == 0
     agent.close()

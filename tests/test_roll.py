@@ -7,6 +7,8 @@ import pytest
 from affcli.data.store import DatasetStore
 from conftest import run_cli
 
+pytestmark = pytest.mark.heavy  # real collections / training runs: not in the fast tier
+
 OBJECTS = ["sphere", "cuboid", "cylinder_lying_along", "cylinder_lying_across"]
 
 
