@@ -94,14 +94,13 @@ class Session:
     step: int = 0
 
 
-EVAL_ORDER = ("train", "demo", "test")  # the order new_meta and transfer_meta create the evaluation sets in
-
-
 def eval_order(eval_sets: dict) -> list[str]:
-    """Evaluation set names in their creation order. meta.json is written with sorted keys, so a
-    resumed run would otherwise see them in another order, and each set's observation draw is seeded
-    by its position: the order must not depend on whether the meta came from memory or disk."""
-    return sorted(eval_sets, key=lambda n: (EVAL_ORDER.index(n) if n in EVAL_ORDER else len(EVAL_ORDER), n))
+    """Evaluation set names in sorted order. Each set's observation draw is seeded by its position,
+    and meta.json is written with sorted keys: a run started from memory (insertion order) and the
+    same run resumed from disk, or evaluated by `affcli eval`, must see the same positions. Sorted is
+    the order every checkpoint ever loaded with, so `affcli eval` tables of existing checkpoints stay
+    as they were."""
+    return sorted(eval_sets)
 
 
 def build_session(meta: dict, ckpt: checkpoint.Checkpoint | None = None, init_weights: checkpoint.Checkpoint | None = None) -> Session:
@@ -354,7 +353,7 @@ def _save_latents(s: Session, run_dir: Path) -> None:
     s.model.eval()
     latent = tuple_latents(s.model, s.evaluator, s.device)
     s.model.train()
-    ts = s.evaluator.sampler.sources[0][0].ts
+    ts = s.evaluator.sampler.sources[s.evaluator.names.index("train")][0].ts  # the tuples tuple_latents encodes
     folder = run_dir / "latents"
     folder.mkdir(exist_ok=True)
     keys = {k: np.array([d.get(k, -1) for d in ts.keys]) for k in ts.keys[0]}

@@ -67,7 +67,7 @@ def transfer_meta(parent: checkpoint.Checkpoint, run: TransferRun) -> dict:
     sources = [{**demo_src, "rows": "all", "weight": 1.0 - run.replay_ratio}]
     if run.replay_ratio > 0:
         sources.append({**replay_src, "rows": "train", "weight": run.replay_ratio})
-    # train first: the latent dumps and the ambiguity calibration use the first evaluation set
+    # the latent dumps and the ambiguity calibration use the "train" set (by name; see train.eval_order)
     eval_sets = {"train": {**replay_src, "rows": "train"}, "demo": {**demo_src, "rows": "all"}}
     if (~replay_ro.train_mask()).any():
         eval_sets["test"] = {**replay_src, "rows": "test"}
