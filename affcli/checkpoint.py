@@ -2,8 +2,8 @@
 
 A run folder (`checkpoints/NAME/`) holds `metrics.jsonl`, `latents/` and checkpoint folders
 `ckpt-00004000/`, each with:
-  meta.json           model kind and config, train config, channels, normalisation, dataset path and
-                      manifest hash, step, parent checkpoint, ambiguity thresholds, numpy RNG state
+  meta.json           the run record (affcli/run_record.py: model kind and config, train config,
+                      channels, normalisation, data sources, step, ambiguity thresholds, RNG state)
   model.safetensors   weights
   optim.safetensors   Adam state tensors (their structure is in meta.json)
 A checkpoint folder is written under a temporary name and renamed into place, then the run's
@@ -14,33 +14,24 @@ or malicious checkpoint can fail, but never execute code.
 
 from __future__ import annotations
 
-import json
 import os
 import shutil
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import torch
 
 from affcli.errors import InputError
+from affcli.run_record import RunRecord, read_meta, write_meta
 
-FORMAT = "affcli-checkpoint"
-FORMAT_VERSION = 1
 KEEP = 2  # checkpoint folders kept per run (the newest ones)
 LATEST = "latest"
-
-
-# The meta.json entries every reader relies on, with their JSON types (a malformed one is refused at load).
-META_TYPES = {"model_kind": str, "step": int, "scenario": str, "model": dict, "train": dict, "channels": dict,
-              "norm": dict, "dataset": dict, "sources": list, "eval_sets": dict}
-_JSON_NAMES = {str: "string", int: "integer", dict: "object", list: "array"}
 
 
 @dataclass
 class Checkpoint:
     path: Path  # the checkpoint folder
-    meta: dict
+    record: RunRecord
     weights: dict[str, torch.Tensor]
     optim: dict | None  # torch optimizer state_dict, or None when not stored
 
@@ -50,26 +41,25 @@ class Checkpoint:
 
     @property
     def step(self) -> int:
-        return int(self.meta["step"])
+        return self.record.step
 
 
-def save(run_dir: Path, meta: dict, model: torch.nn.Module, optimizer: torch.optim.Optimizer | None) -> Path:
+def save(run_dir: Path, record: RunRecord, model: torch.nn.Module, optimizer: torch.optim.Optimizer | None) -> Path:
     """Write checkpoint folder ckpt-STEP atomically into run_dir; returns its path."""
     from safetensors.torch import save_file
 
     run_dir.mkdir(parents=True, exist_ok=True)
-    name = f"ckpt-{int(meta['step']):08d}"
+    name = f"ckpt-{record.step:08d}"
     tmp = run_dir / f".{name}.tmp-{os.getpid()}"
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir()
-    meta = {"format": FORMAT, "format_version": FORMAT_VERSION, "saved": time.strftime("%Y-%m-%dT%H:%M:%S"), **meta}
     try:
         save_file({k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}, str(tmp / "model.safetensors"))
+        structure = None
         if optimizer is not None:
             tensors, structure = _flatten_optim(optimizer.state_dict())
             save_file(tensors, str(tmp / "optim.safetensors"))
-            meta["optim_structure"] = structure
-        _write_json(tmp / "meta.json", meta)
+        write_meta(tmp, record, structure)
         _fsync_dir(tmp)
     except BaseException:  # disk full, Ctrl-C: no half-written folder is left behind; the last checkpoint stands
         shutil.rmtree(tmp, ignore_errors=True)
@@ -105,16 +95,19 @@ def resolve(path: Path) -> Path:
     return complete[-1]
 
 
-def newest_run(root: Path = Path("checkpoints")) -> Path:
-    """The run folder under root whose latest checkpoint was written last."""
+def newest_run(root: Path = Path("checkpoints"), scenario: str | None = None) -> Path:
+    """The run folder under root whose latest checkpoint was written last (of that scenario, if given)."""
     found = []
     for run in Path(root).glob("*/"):
         try:
-            found.append(((resolve(run) / "meta.json").stat().st_mtime, run))
-        except InputError:
+            folder = resolve(run)
+            if scenario is None or load_record(folder).scenario == scenario:
+                found.append(((folder / "meta.json").stat().st_mtime, run))
+        except (InputError, OSError):
             continue
     if not found:
-        raise InputError(f"no checkpoint under {root}/: train one with `affcli train DATASET` or pass --checkpoint")
+        what = f"{scenario} checkpoint" if scenario else "checkpoint"
+        raise InputError(f"no {what} under {root}/: train one with `affcli train DATASET` or pass --checkpoint")
     return max(found)[1]
 
 
@@ -124,27 +117,20 @@ def load(path: Path, with_optim: bool = False) -> Checkpoint:
     from safetensors.torch import load_file
 
     folder = resolve(path)
-    try:
-        meta = json.loads((folder / "meta.json").read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
-        raise InputError(f"checkpoint {folder}: meta.json is unreadable ({err})") from None
-    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
-        raise InputError(f"checkpoint {folder}: meta.json is not an affcli checkpoint")
-    if meta.get("format_version") != FORMAT_VERSION:
-        raise InputError(f"checkpoint {folder}: format version {meta.get('format_version')} is not {FORMAT_VERSION}")
-    for key, kind in META_TYPES.items():
-        value = meta.get(key)
-        if not isinstance(value, kind) or (kind is int and (isinstance(value, bool) or value < 0)):
-            raise InputError(f"checkpoint {folder}: meta.json {key} is {value!r}, expected "
-                             + ("a non-negative integer" if kind is int else f"a JSON {_JSON_NAMES[kind]}"))
+    record, structure = read_meta(folder)
     try:
         weights = load_file(str(folder / "model.safetensors"))
         optim = None
-        if with_optim and "optim_structure" in meta:
-            optim = _unflatten_optim(load_file(str(folder / "optim.safetensors")), meta["optim_structure"])
+        if with_optim and structure is not None:
+            optim = _unflatten_optim(load_file(str(folder / "optim.safetensors")), structure)
     except (OSError, SafetensorError, KeyError, ValueError) as err:
         raise InputError(f"checkpoint {folder}: weights are unreadable or corrupt ({err})") from None
-    return Checkpoint(folder, meta, weights, optim)
+    return Checkpoint(folder, record, weights, optim)
+
+
+def load_record(path: Path) -> RunRecord:
+    """The run record of a checkpoint (folder or run folder) without reading its weights."""
+    return read_meta(resolve(path))[0]
 
 
 def load_weights(model: torch.nn.Module, ckpt: Checkpoint) -> None:
@@ -174,10 +160,6 @@ def _unflatten_optim(tensors: dict[str, torch.Tensor], structure: dict) -> dict:
     for pid, entries in structure["state"].items():
         state[int(pid)] = {k: tensors[f"{pid}.{k}"] if v == "tensor" else v for k, v in entries.items()}
     return {"state": state, "param_groups": structure["param_groups"]}
-
-
-def _write_json(path: Path, obj) -> None:
-    _write_text(path, json.dumps(obj, indent=1, sort_keys=True))
 
 
 def _write_text(path: Path, text: str) -> None:

@@ -153,18 +153,7 @@ def _default_checkpoint(root: Path) -> Path:
         checkpoint.resolve(root / "move")
         return root / "move"
     except InputError:  # no such run, or one without a checkpoint yet: the newest move run instead
-        pass
-    runs = []
-    for run in root.glob("*/"):
-        try:
-            meta = checkpoint.resolve(run) / "meta.json"
-            if json.loads(meta.read_text()).get("scenario") == "move":
-                runs.append((meta.stat().st_mtime, run))
-        except (InputError, OSError, json.JSONDecodeError):
-            continue
-    if not runs:
-        raise InputError(f"no move checkpoint under {root}/: train one with `affcli train datasets/move.zarr` or pass --checkpoint")
-    return max(runs)[1]
+        return checkpoint.newest_run(root, scenario="move")
 
 
 def effect_observation(effect: np.ndarray, points: int) -> tuple[np.ndarray, np.ndarray]:

@@ -21,13 +21,11 @@ import numpy as np
 import torch
 
 from affcli import checkpoint
-from affcli.data.normalize import Normalizer
-from affcli.data.sampler import blend_weights
 from affcli.errors import InputError
 from affcli.io import MAX_T, as_observation, atomic_write_text, check_finite, output_dir, write_image_png, write_npy
+from affcli.model.blend import agent_columns, blend_weights
 from affcli.model.cnmp import BlendedCNMP
-from affcli.model.config import Channels, ModelConfig, from_dict
-
+from affcli.model.kinds import BLENDED
 
 
 @dataclass
@@ -78,24 +76,19 @@ class Prediction:
 
 class Predictor:
     def __init__(self, ckpt: checkpoint.Checkpoint):
-        meta = ckpt.meta
-        if meta.get("model_kind") != "blended-cnmp":
-            raise InputError(f"checkpoint {ckpt.path}: model kind {meta.get('model_kind')!r} is a baseline; query serves "
+        rec = ckpt.record
+        if rec.model_kind != BLENDED:
+            raise InputError(f"checkpoint {ckpt.path}: model kind {rec.model_kind!r} is a baseline; query serves "
                              "the blended CNMP (evaluate baselines with `affcli eval`)")
-        try:
-            self.channels = Channels.from_json(meta["channels"])
-            self.norm = Normalizer.from_json(meta["norm"])
-            cfg = from_dict(ModelConfig, meta["model"], f"checkpoint {ckpt.path}")
-        except (KeyError, TypeError, ValueError) as err:
-            raise InputError(f"checkpoint {ckpt.path}: meta.json is incomplete ({err})") from None
-        self.model = BlendedCNMP(self.channels, cfg)
+        self.channels, self.norm = rec.channels, rec.norm
+        self.model = BlendedCNMP(self.channels, rec.model)
         checkpoint.load_weights(self.model, ckpt)
         self.model.eval()
         self.path = ckpt.path
-        self.meta = meta
-        self.thresholds: dict[str, float] = meta.get("ambiguity", {})
+        self.record = rec
+        self.thresholds: dict[str, float] = dict(rec.ambiguity)
         self.names = self.channels.names
-        self.agent_cols = np.array([n not in ("object", "effect") for n in self.names])
+        self.agent_cols = agent_columns(self.names)
 
     # -- validation -----------------------------------------------------------------------------------
     def _check_given(self, given: dict) -> dict:

@@ -26,15 +26,18 @@ import torch
 
 from affcli import checkpoint, paper
 from affcli.errors import ConfigError, InputError
-from affcli.evaluate import EvalTarget, evaluate_target, fmt, generation_errors, prepare, table_markdown, write_result
+from affcli.evaluation.evaluator import EVAL_OBS, predict_batch
+from affcli.evaluation.tables import EvalTarget, evaluate_target, fmt, generation_errors, prepare, table_markdown, write_result
 from affcli.io import atomic_write_text
 from affcli.model.baseline import BaselineConfig
 from affcli.model.config import load_config_file
-from affcli.train import EVAL_OBS, TrainRun, predict_batch, train
+from affcli.model.kinds import BLENDED, KNN
+from affcli.model.kinds import CONCAT as CONCAT_KIND
+from affcli.train import TrainRun, train
 
 SCENARIOS = ("insert", "grasp", "roll", "move")
 CONCAT = tuple(BaselineConfig(loss, time) for time in (False, True) for loss in ("nll", "mse"))
-BASELINES = tuple(b.name for b in CONCAT) + ("knn",)
+BASELINES = tuple(b.name for b in CONCAT) + (KNN,)
 
 
 @dataclass
@@ -127,8 +130,8 @@ def _finished(run_dir: Path, steps: int | None = None) -> Path | None:
         ck = checkpoint.load(run_dir)
     except InputError:
         return None
-    target = ck.meta["train"]["steps"] if steps is None else steps
-    return ck.path if ck.step >= target or ck.meta.get("model_kind") == "knn" else None
+    target = ck.record.train.steps if steps is None else steps
+    return ck.path if ck.step >= target or ck.record.model_kind == KNN else None
 
 
 def ensure_dataset(plan: ReportPlan) -> Path:
@@ -141,7 +144,7 @@ def ensure_dataset(plan: ReportPlan) -> Path:
     return plan.dataset
 
 
-def ensure_run(plan: ReportPlan, name: str, kind: str = "blended-cnmp", seed: int = 0,
+def ensure_run(plan: ReportPlan, name: str, kind: str = BLENDED, seed: int = 0,
                baseline: BaselineConfig | None = None, objects: list[str] | None = None, steps: int | None = None) -> Path:
     """Train (or resume, or just find) one run; returns its final checkpoint."""
     mcfg, tcfg = load_config_file(plan.config)
@@ -228,7 +231,7 @@ def ambiguity(target: EvalTarget, agent: str = "ur10") -> list[dict]:
     s, ev, name = target.session, target.evaluator, target.set_name
     names = s.model.names
     others = [n for n in names if n != agent]
-    thr = s.meta.get("ambiguity", {}).get(agent)
+    thr = s.record.ambiguity.get(agent)
     rows = []
     for given in (others, names, ["object"], ["object", agent]):
         batch = target.batch(given)
@@ -246,7 +249,7 @@ def curvature_by_outcome(target: EvalTarget, fov_deg: float) -> dict:
     """Mean curvature of true and generated depth images per outcome, the generated ones from every
     input configuration without the object (the object must come from effect and actions)."""
     from affcli.analysis.curvature import mean_curvature
-    from affcli.evaluate import input_configurations
+    from affcli.evaluation.tables import input_configurations
 
     s, ev, name = target.session, target.evaluator, target.set_name
     ts = ev.sampler.sources[ev.names.index(name)][0].ts
@@ -356,8 +359,8 @@ def _baseline_md(gen: dict[str, dict[str, float]], channels: list[str], units: d
         lines += ["", "The paper's Table IV (insert, its own data):", "",
                   "| model | object (pixels) | effect (N) | ur10 (rad) |", "|---|---|---|---|"]
         lines += [f"| {m} | " + " | ".join(fmt(v[c]) for c in ("object", "effect", "ur10")) + " |" for m, v in paper.BASELINES.items()]
-    ours = gen.get("blended-cnmp", {})
-    others = [m for m in models if m != "blended-cnmp"]
+    ours = gen.get(BLENDED, {})
+    others = [m for m in models if m != BLENDED]
     if ours and others:
         lines.append("")
         for c in channels:
@@ -379,21 +382,21 @@ def build_report(plan: ReportPlan) -> Path:
     ours_ckpts = [ensure_run(plan, f"blended-s{k}", seed=k) for k in plan.seeds]
     base_ckpts = {}
     for name in plan.baselines:
-        if name == "knn":
-            base_ckpts[name] = ensure_run(plan, "knn", kind="knn")
+        if name == KNN:
+            base_ckpts[name] = ensure_run(plan, KNN, kind=KNN)
         else:
             b = next(c for c in CONCAT if c.name == name)
-            base_ckpts[name] = ensure_run(plan, name, kind="baseline-concat", baseline=b, steps=plan.baseline_steps)
+            base_ckpts[name] = ensure_run(plan, name, kind=CONCAT_KIND, baseline=b, steps=plan.baseline_steps)
     _say(plan, "evaluating")
     ours_res = [cached_eval(plan, c) for c in ours_ckpts]
     ours = aggregate(ours_res)
     meta = ours_res[0]
     channels, units = meta["channels"], meta["units"]
-    T = int(json.loads((ours_ckpts[0] / "meta.json").read_text())["channels"]["T"])
+    T = checkpoint.load_record(ours_ckpts[0]).channels.T
     comparisons = {}  # observation count -> model -> channel -> {mean[, std]}
     for obs in ((EVAL_OBS, T) if base_ckpts else ()):
         per_seed = [generation_errors(cached_eval(plan, c, obs)["groups"]["all"]) for c in ours_ckpts]
-        gen = {"blended-cnmp": {c: {"mean": float(np.mean([p[c] for p in per_seed])),
+        gen = {BLENDED: {c: {"mean": float(np.mean([p[c] for p in per_seed])),
                                     **({"std": float(np.std([p[c] for p in per_seed]))} if len(per_seed) > 1 else {})}
                                 for c in channels if all(c in p for p in per_seed)}}
         for n, c in base_ckpts.items():

@@ -2,8 +2,9 @@
 evaluation, metrics (metrics.jsonl), latent dumps (latents/) and atomic checkpoints.
 
 One training loop (`fit`) serves a new run, a resumed run and `affcli transfer`: a run is fully
-described by its meta (configs, channels, normalisation, data sources with their mixing weights),
-so resuming rebuilds the same sampler and continues the same random stream bit for bit.
+described by its record (affcli/run_record.py: configs, channels, normalisation, data sources with
+their mixing weights), so resuming rebuilds the same sampler and continues the same random stream
+bit for bit.
 """
 
 from __future__ import annotations
@@ -23,18 +24,18 @@ import torch
 
 from affcli import checkpoint
 from affcli.data.normalize import Normalizer
-from affcli.data.sampler import Batch, Sampler
-from affcli.data.tuples import Rollouts, TupleSet, build_tuples, load_rollouts, select_objects
-from affcli.errors import ConfigError, InputError
+from affcli.data.sampler import Sampler
+from affcli.data.sources import DataSource, source_tuples
+from affcli.data.tuples import load_rollouts, select_objects
+from affcli.errors import InputError
+from affcli.evaluation.evaluator import Evaluator, ambiguity_thresholds, tuple_latents
+from affcli.evaluation.loading import pick_device
 from affcli.io import output_dir
 from affcli.lock import writer_lock
 from affcli.model.baseline import BaselineConfig
-from affcli.model.config import Channels, ModelConfig, TrainConfig, from_dict, to_json
-from affcli.model.kinds import TRAINABLE, build_model, check_kind
-
-EVAL_OBS = 5  # observations per given trajectory channel in held-out evaluation
-AMBIGUITY_QUANTILE = 0.9  # of the per-tuple predicted std with every channel given (training tuples)
-AMBIGUITY_FACTOR = 2.0  # a predicted std above factor x that quantile is flagged ambiguous
+from affcli.model.config import Channels, ModelConfig, TrainConfig
+from affcli.model.kinds import BLENDED, CONCAT, KNN, build_model, check_kind
+from affcli.run_record import RunRecord
 
 
 @dataclass
@@ -45,7 +46,7 @@ class TrainRun:
     train: TrainConfig = field(default_factory=TrainConfig)
     resume: bool = False
     overwrite: bool = False
-    kind: str = "blended-cnmp"  # or a baseline: baseline-concat, knn (affcli/model/kinds.py)
+    kind: str = BLENDED  # or a baseline: CONCAT, KNN (affcli/model/kinds.py)
     baseline: BaselineConfig = field(default_factory=BaselineConfig)  # options of baseline-concat
     objects: list[str] | None = None  # train on these objects only (names or families); None = all
 
@@ -54,37 +55,11 @@ def default_run_dir(dataset: Path) -> Path:
     return Path("checkpoints") / Path(dataset).name.removesuffix(".zarr")
 
 
-# -- data ---------------------------------------------------------------------------------------------
-def dataset_hash(ro: Rollouts) -> str:
-    from affcli.data.store import config_hash
-
-    return config_hash(ro.manifest)
-
-
-def source_tuples(src: dict, cache: dict) -> TupleSet:
-    """The tuple set of one data source {path, rows: train|test|all, hash[, objects]}, checked
-    against its hash. `objects` (indices) restricts the training rows to those objects."""
-    path = src["path"]
-    if path not in cache:
-        cache[path] = load_rollouts(path)
-    ro = cache[path]
-    if src.get("hash") and dataset_hash(ro) != src["hash"]:
-        raise InputError(f"dataset {path} changed since this run started (manifest hash differs); "
-                         "train a new run instead of resuming")
-    mask = {"train": ro.train_mask(), "test": ~ro.train_mask(), "all": np.ones(ro.n, bool)}[src["rows"]]
-    if src["rows"] == "train" and src.get("objects") is not None:
-        mask = mask & np.isin(ro.object, src["objects"])
-    rows = np.flatnonzero(mask)
-    if rows.size == 0:
-        raise InputError(f"dataset {path} has no {src['rows']} rollouts")
-    return build_tuples(ro, rows)
-
-
 @dataclass
 class Session:
-    """Everything the loop needs; built from a run's meta (plus a checkpoint when resuming)."""
+    """Everything the loop needs; built from a run's record (plus a checkpoint when resuming)."""
 
-    meta: dict
+    record: RunRecord
     model: torch.nn.Module  # a model kind of affcli/model/kinds.py
     optimizer: torch.optim.Optimizer | None  # None for the nearest-neighbour index
     sampler: Sampler
@@ -94,59 +69,38 @@ class Session:
     step: int = 0
 
 
-def eval_order(eval_sets: dict) -> list[str]:
-    """Evaluation set names in sorted order. Each set's observation draw is seeded by its position,
-    and meta.json is written with sorted keys: a run started from memory (insertion order) and the
-    same run resumed from disk, or evaluated by `affcli eval`, must see the same positions. Sorted is
-    the order every checkpoint ever loaded with, so `affcli eval` tables of existing checkpoints stay
-    as they were."""
-    return sorted(eval_sets)
-
-
-def build_session(meta: dict, ckpt: checkpoint.Checkpoint | None = None, init_weights: checkpoint.Checkpoint | None = None) -> Session:
-    where = f"checkpoint {ckpt.path}" if ckpt is not None else "run"
-    try:
-        mcfg = from_dict(ModelConfig, meta["model"], f"{where}: model config").validate()
-        tcfg = from_dict(TrainConfig, meta["train"], f"{where}: train config").validate()
-        channels = Channels.from_json(meta["channels"])
-        norm = Normalizer.from_json(meta["norm"])
-        [(s["path"], s["rows"], float(s["weight"])) for s in meta["sources"]]
-        [(s["path"], s["rows"]) for s in meta["eval_sets"].values()]
-    except (KeyError, TypeError, ValueError, AttributeError) as err:
-        raise InputError(f"{where}: meta.json is malformed ({type(err).__name__}: {err})") from None
-    if tcfg.threads:
-        torch.set_num_threads(tcfg.threads)
-    device = torch.device("cuda" if tcfg.device in ("auto", "cuda") and torch.cuda.is_available() else "cpu")
-    if tcfg.device == "cuda" and device.type != "cuda":
-        raise ConfigError("train.device is cuda but no CUDA device is available")
+def build_session(record: RunRecord, ckpt: checkpoint.Checkpoint | None = None,
+                  init_weights: checkpoint.Checkpoint | None = None) -> Session:
+    tcfg = record.train
+    device = pick_device(tcfg)
     cache: dict = {}
-    sources = [(source_tuples(s, cache), float(s["weight"])) for s in meta["sources"]]
-    sampler = Sampler(sources, channels, norm)
-    evaluator = Evaluator({name: source_tuples(meta["eval_sets"][name], cache) for name in eval_order(meta["eval_sets"])},
-                          channels, norm, tcfg.seed)
+    sources = [(source_tuples(s, cache), s.weight) for s in record.sources]
+    sampler = Sampler(sources, record.channels, record.norm)
+    evaluator = Evaluator({name: source_tuples(src, cache) for name, src in record.eval_sets.items()},
+                          record.channels, record.norm, tcfg.seed)
     torch.manual_seed(tcfg.seed)
-    model = build_model(meta, channels, mcfg, sampler)
-    if meta["model_kind"] == "knn":
-        meta = {**meta, "knn_size": int(model.image.shape[0])}
+    model = build_model(record.model_kind, record.channels, record.model, record.baseline, record.knn_size, sampler)
+    if record.model_kind == KNN:
+        record = record.copy(knn_size=int(model.image.shape[0]))
     for src in (init_weights, ckpt):
         if src is not None:
             checkpoint.load_weights(model, src)
     model.to(device)
-    optimizer = torch.optim.Adam(model.parameters(), lr=tcfg.lr) if meta["model_kind"] in TRAINABLE else None
+    optimizer = torch.optim.Adam(model.parameters(), lr=tcfg.lr) if record.trainable else None
     rng = np.random.default_rng(tcfg.seed)
     step = 0
     if ckpt is not None:
-        if ckpt.optim is None:
-            raise InputError(f"checkpoint {ckpt.path} has no optimizer state: cannot resume from it")
+        if ckpt.optim is None or ckpt.record.rng is None:
+            raise InputError(f"checkpoint {ckpt.path} has no optimizer or RNG state: cannot resume from it")
         optimizer.load_state_dict(ckpt.optim)
-        rng.bit_generator.state = ckpt.meta["rng"]
+        rng.bit_generator.state = ckpt.record.rng
         step = ckpt.step
-    return Session(meta, model, optimizer, sampler, evaluator, rng, device, step)
+    return Session(record, model, optimizer, sampler, evaluator, rng, device, step)
 
 
-def new_meta(dataset: Path, mcfg: ModelConfig, tcfg: TrainConfig, kind: str = "blended-cnmp",
-             baseline: BaselineConfig | None = None, objects: list[str] | None = None) -> dict:
-    """Meta of a new training run on a dataset's training split (normalisation fitted on it)."""
+def new_record(dataset: Path, mcfg: ModelConfig, tcfg: TrainConfig, kind: str = BLENDED,
+               baseline: BaselineConfig | None = None, objects: list[str] | None = None) -> RunRecord:
+    """The record of a new training run on a dataset's training split (normalisation fitted on it)."""
     check_kind(kind)
     ro = load_rollouts(dataset)
     channels = Channels.from_manifest(ro.manifest)
@@ -161,111 +115,27 @@ def new_meta(dataset: Path, mcfg: ModelConfig, tcfg: TrainConfig, kind: str = "b
     if train_rows.size == 0:
         raise InputError(f"dataset {dataset} has no training rollouts (every object is in the test split"
                          + (" or not among --objects)" if objects else ")"))
-    src = {"path": str(Path(dataset).resolve()), "hash": dataset_hash(ro), "objects": chosen}
-    eval_sets = {"train": {**src, "rows": "train"}}
+    src = DataSource.of(ro, chosen)
+    eval_sets = {"train": src.with_rows("train")}
     if (~ro.train_mask()).any():
-        eval_sets["test"] = {**src, "rows": "test"}
-    train = to_json(tcfg)
-    extra = {}
-    if kind != "blended-cnmp":
-        train["latents_every"] = 0  # no blended latent to dump
-    if kind == "baseline-concat":
-        extra["baseline"] = to_json((baseline or BaselineConfig()).validate())
-    return {
-        "model_kind": kind, **extra, "model": to_json(mcfg), "train": train, "channels": channels.to_json(),
-        "norm": Normalizer.fit(ro, train_rows).to_json(), "scenario": ro.manifest["scenario"],
-        "dataset": src, "sources": [{**src, "rows": "train", "weight": 1.0}], "eval_sets": eval_sets,
-        "objects": [o["name"] for o in ro.manifest["objects"]], "outcomes": ro.manifest["outcomes"],
-        "parent": None, "step": 0,
-    }
-
-
-# -- evaluation ----------------------------------------------------------------------------------------
-class Evaluator:
-    """RMS reconstruction errors on fixed tuple sets, every channel given (physical units; the image
-    in normalised depth), with a fixed observation draw so numbers are comparable across steps."""
-
-    def __init__(self, sets: dict[str, TupleSet], channels: Channels, norm: Normalizer, seed: int):
-        self.names = list(sets)
-        self.sampler = Sampler([(ts, 1.0) for ts in sets.values()], channels, norm)
-        self.channels, self.norm, self.seed = channels, norm, seed
-        self._batches: dict[tuple, Batch] = {}
-
-    def batch(self, name: str, given: list[str] | None = None, n_obs: int = EVAL_OBS, draw: int = 0) -> Batch:
-        """The fixed evaluation batch of one set, input configuration and observation count
-        (built once: its observation draw is seeded, so every call would give the same batch).
-        Draws differ in the rollouts picked per tuple and in the observation times."""
-        given = tuple(given or self.channels.names)
-        key = (name, given, n_obs, draw)
-        if key not in self._batches:
-            rng = np.random.default_rng([self.seed, 7, self.names.index(name)] + ([draw] if draw else []))
-            self._batches[key] = self.sampler.fixed(self.names.index(name), list(given), rng, n_obs)
-        return self._batches[key]
-
-    def n_obs(self, model: torch.nn.Module) -> int:
-        """Observations per given channel for a model kind: the baselines read whole trajectories."""
-        return self.channels.T if model.full_trajectories else EVAL_OBS
-
-    @torch.no_grad()
-    def errors(self, model: torch.nn.Module, device) -> dict[str, dict[str, float]]:
-        out = {}
-        for name in self.names:
-            batch = self.batch(name, n_obs=self.n_obs(model)).to(device)
-            pred = predict_batch(model, batch)
-            out[name] = rms_errors(pred, batch, self.channels, self.norm)
-        return out
-
-
-def predict_batch(model: torch.nn.Module, batch: Batch) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
-    return model.predict(batch)
-
-
-def rms_errors(pred: dict, batch: Batch, channels: Channels, norm: Normalizer, rows: np.ndarray | None = None) -> dict[str, float]:
-    """Per channel RMS of the predicted mean over the samples that have the channel (and are
-    among `rows`, a (B,) bool mask, when given)."""
-    out = {}
-    for c, name in enumerate(channels.names):
-        mask = batch.present[:, c].bool().cpu().numpy()
-        if rows is not None:
-            mask = mask & rows
-        if not mask.any():
-            continue
-        mean = pred[name][0].cpu().numpy()[mask]
-        true = (batch.image if name == "object" else batch.tgt_y[name]).cpu().numpy()[mask]
-        if name != "object":  # trajectories in physical units, the image in normalised depth
-            mean, true = norm.denorm(name, mean), norm.denorm(name, true)
-        out[name] = float(np.sqrt(np.mean((mean - true) ** 2)))
-    return out
-
-
-@torch.no_grad()
-def ambiguity_thresholds(model: torch.nn.Module, evaluator: Evaluator, device) -> dict[str, float]:
-    """Per channel: AMBIGUITY_FACTOR x the AMBIGUITY_QUANTILE of the per-tuple mean predicted std
-    (normalised units) on training tuples with every channel given: a query whose std is far above
-    what a fully conditioned training tuple gets has more than one plausible answer."""
-    if not model.has_std:
-        return {}
-    batch = evaluator.batch("train", n_obs=evaluator.n_obs(model)).to(device)
-    pred = predict_batch(model, batch)
-    out = {}
-    for c, name in enumerate(model.names):
-        mask = batch.present[:, c].bool()
-        if mask.any():
-            std = pred[name][1][mask].flatten(1).mean(dim=1)
-            out[name] = float(AMBIGUITY_FACTOR * torch.quantile(std, AMBIGUITY_QUANTILE))
-    return out
-
-
-@torch.no_grad()
-def tuple_latents(model: torch.nn.Module, evaluator: Evaluator, device) -> np.ndarray:
-    batch = evaluator.batch("train").to(device)
-    return model.encode(batch.image, batch.obs_t, batch.obs_y, batch.obs_mask, batch.weights).cpu().numpy()
+        eval_sets["test"] = src.with_rows("test")
+    tcfg = TrainConfig(**vars(tcfg))
+    if kind != BLENDED:
+        tcfg.latents_every = 0  # no blended latent to dump
+    # through JSON and back: a fresh run uses exactly the float32 statistics a resumed one reads
+    norm = Normalizer.from_json(Normalizer.fit(ro, train_rows).to_json())
+    return RunRecord(
+        model_kind=kind, model=mcfg, train=tcfg, channels=channels, norm=norm, scenario=ro.manifest["scenario"],
+        dataset=src, sources=[src.with_rows("train", 1.0)], eval_sets=eval_sets,
+        objects=[o["name"] for o in ro.manifest["objects"]], outcomes=list(ro.manifest["outcomes"]),
+        baseline=(baseline or BaselineConfig()).validate() if kind == CONCAT else None,
+    )
 
 
 # -- the loop ------------------------------------------------------------------------------------------
 def fit(s: Session, run_dir: Path, progress: bool = True) -> Path:
     """Train from s.step to train.steps; returns the final checkpoint folder."""
-    tcfg = from_dict(TrainConfig, s.meta["train"], "train config")
+    tcfg = s.record.train
     _trim_logs(run_dir, s.step)
     metrics = open(run_dir / "metrics.jsonl", "a")
     last = None
@@ -342,10 +212,10 @@ def index_only(s: Session, run_dir: Path) -> Path:
 
 def save_session(s: Session, run_dir: Path) -> Path:
     s.model.eval()
-    meta = {**s.meta, "step": s.step, "rng": s.rng.bit_generator.state,
-            "ambiguity": ambiguity_thresholds(s.model, s.evaluator, s.device)}
+    record = s.record.copy(step=s.step, rng=s.rng.bit_generator.state,
+                           ambiguity=ambiguity_thresholds(s.model, s.evaluator, s.device))
     s.model.train()
-    return checkpoint.save(run_dir, meta, s.model, s.optimizer)
+    return checkpoint.save(run_dir, record, s.model, s.optimizer)
 
 
 def _save_latents(s: Session, run_dir: Path) -> None:
@@ -353,7 +223,7 @@ def _save_latents(s: Session, run_dir: Path) -> None:
     s.model.eval()
     latent = tuple_latents(s.model, s.evaluator, s.device)
     s.model.train()
-    ts = s.evaluator.sampler.sources[s.evaluator.names.index("train")][0].ts  # the tuples tuple_latents encodes
+    ts = s.evaluator.tuples("train")  # the tuples tuple_latents encodes
     folder = run_dir / "latents"
     folder.mkdir(exist_ok=True)
     keys = {k: np.array([d.get(k, -1) for d in ts.keys]) for k in ts.keys[0]}
@@ -438,23 +308,23 @@ def train(run: TrainRun, progress: bool = True, steps_override: int | None = Non
     """Train (or resume) a run; returns the final checkpoint folder."""
     out = Path(run.out) if run.out is not None else default_run_dir(run.dataset)
     # a fresh run checks its dataset before make_run_dir may clear an old run (--overwrite)
-    fresh = lambda: new_meta(run.dataset, run.model, run.train, run.kind, run.baseline, run.objects)  # noqa: E731
-    meta = None if run.resume else fresh()
+    fresh = lambda: new_record(run.dataset, run.model, run.train, run.kind, run.baseline, run.objects)  # noqa: E731
+    record = None if run.resume else fresh()
     with writer_lock(out, "the run (with --resume)"):
         ckpt, clear = check_run_dir(out, run.resume, run.overwrite)
         if ckpt is None:
-            s = build_session(meta or fresh())
+            s = build_session(record or fresh())
             make_run_dir(out, clear)
             if s.optimizer is None:  # the nearest-neighbour index: built, evaluated once, saved
                 return index_only(s, out)
             return fit(s, out, progress)
-        meta = dict(ckpt.meta)
-        if Path(run.dataset).resolve() != Path(meta["dataset"]["path"]).resolve():
-            raise InputError(f"--resume: {out} was trained on {meta['dataset']['path']}, not {run.dataset}; "
+        record = ckpt.record
+        if not record.same_dataset(run.dataset):
+            raise InputError(f"--resume: {out} was trained on {record.dataset.path}, not {run.dataset}; "
                              "give that dataset, or train a new run with another --out")
         if steps_override is not None:
-            meta["train"] = {**meta["train"], "steps": steps_override}
-        if meta["train"]["steps"] <= ckpt.step:
-            print(f"affcli: {out} is already at step {ckpt.step} of {meta['train']['steps']}", file=sys.stderr)
+            record = record.copy(train=TrainConfig(**{**vars(record.train), "steps": steps_override}).validate())
+        if record.train.steps <= ckpt.step:
+            print(f"affcli: {out} is already at step {ckpt.step} of {record.train.steps}", file=sys.stderr)
             return ckpt.path
-        return fit(build_session(meta, ckpt), out, progress)
+        return fit(build_session(record, ckpt), out, progress)

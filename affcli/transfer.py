@@ -14,12 +14,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from affcli import checkpoint
+from affcli.data.sources import DataSource
 from affcli.data.tuples import load_rollouts
 from affcli.errors import ConfigError, InputError
 from affcli.lock import writer_lock
-from affcli.model.config import Channels
-from affcli.model.kinds import TRAINABLE
-from affcli.train import build_session, check_run_dir, dataset_hash, fit, make_run_dir
+from affcli.model.config import Channels, TrainConfig
+from affcli.run_record import RunRecord
+from affcli.train import build_session, check_run_dir, fit, make_run_dir
 
 
 @dataclass
@@ -41,44 +42,40 @@ def default_out(parent: checkpoint.Checkpoint, demo: Path) -> Path:
     return Path("checkpoints") / (demo_name if demo_name.startswith(f"{parent_name}-") else f"{parent_name}-{demo_name}")
 
 
-def transfer_meta(parent: checkpoint.Checkpoint, run: TransferRun) -> dict:
+def transfer_record(parent: checkpoint.Checkpoint, run: TransferRun) -> RunRecord:
     if not 0 <= run.replay_ratio < 1:
         raise ConfigError(f"--replay-ratio must be in [0, 1), got {run.replay_ratio}")
     if run.steps < 1:
         raise ConfigError(f"--steps must be ≥ 1, got {run.steps}")
-    meta = parent.meta
-    if meta.get("model_kind", "blended-cnmp") not in TRAINABLE:
-        raise InputError(f"checkpoint {parent.path} is a {meta.get('model_kind')!r} model, which has nothing to train")
-    channels = Channels.from_json(meta["channels"])
+    rec = parent.record
+    if not rec.trainable:
+        raise InputError(f"checkpoint {parent.path} is a {rec.model_kind!r} model, which has nothing to train")
     demo = load_rollouts(run.demo)
-    if demo.manifest["scenario"] != meta["scenario"]:
-        raise InputError(f"demo {run.demo} is a {demo.manifest['scenario']!r} dataset; the checkpoint was trained on {meta['scenario']!r}")
-    demo_channels = Channels.from_manifest(demo.manifest)
-    model_agents = dict(channels.agents)
-    for a, dof in demo_channels.agents:
+    if demo.manifest["scenario"] != rec.scenario:
+        raise InputError(f"demo {run.demo} is a {demo.manifest['scenario']!r} dataset; the checkpoint was trained on {rec.scenario!r}")
+    model_agents = dict(rec.channels.agents)
+    for a, dof in Channels.from_manifest(demo.manifest).agents:
         if model_agents.get(a) != dof:
-            raise InputError(f"demo agent {a} ({dof} dof) is not a channel of the checkpoint ({channels.agents})")
-    replay = Path(run.replay) if run.replay is not None else Path(meta["dataset"]["path"])
+            raise InputError(f"demo agent {a} ({dof} dof) is not a channel of the checkpoint ({rec.channels.agents})")
+    replay = Path(run.replay) if run.replay is not None else Path(rec.dataset.path)
     replay_ro = load_rollouts(replay)
-    demo_src = {"path": str(Path(run.demo).resolve()), "hash": dataset_hash(demo)}
-    replay_src = {"path": str(replay.resolve()), "hash": dataset_hash(replay_ro),
-                  # replay what the parent trained on: the same objects when it used a subset
-                  "objects": meta["dataset"].get("objects") if run.replay is None else None}
-    sources = [{**demo_src, "rows": "all", "weight": 1.0 - run.replay_ratio}]
+    demo_src = DataSource.of(demo)
+    # replay what the parent trained on: the same objects when it used a subset
+    replay_src = DataSource.of(replay_ro, rec.dataset.objects if run.replay is None else None)
+    sources = [demo_src.with_rows("all", 1.0 - run.replay_ratio)]
     if run.replay_ratio > 0:
-        sources.append({**replay_src, "rows": "train", "weight": run.replay_ratio})
-    # the latent dumps and the ambiguity calibration use the "train" set (by name; see train.eval_order)
-    eval_sets = {"train": {**replay_src, "rows": "train"}, "demo": {**demo_src, "rows": "all"}}
+        sources.append(replay_src.with_rows("train", run.replay_ratio))
+    # the latent dumps and the ambiguity calibration use the "train" set (by name)
+    eval_sets = {"train": replay_src.with_rows("train"), "demo": demo_src.with_rows("all")}
     if (~replay_ro.train_mask()).any():
-        eval_sets["test"] = {**replay_src, "rows": "test"}
-    train = {**meta["train"], "steps": int(run.steps)}
+        eval_sets["test"] = replay_src.with_rows("test")
+    train = TrainConfig(**{**vars(rec.train), "steps": int(run.steps),
+                           "checkpoint_every": min(rec.train.checkpoint_every, run.steps)})
     if run.seed is not None:
-        train["seed"] = int(run.seed)
-    train["checkpoint_every"] = min(train["checkpoint_every"], run.steps)
-    return {**{k: v for k, v in meta.items() if k not in ("rng", "ambiguity", "optim_structure", "saved")},
-            "train": train, "sources": sources, "eval_sets": eval_sets, "step": 0,
-            "parent": {"path": str(parent.path.resolve()), "step": parent.step},
-            "demo": demo_src, "replay_ratio": run.replay_ratio}
+        train.seed = int(run.seed)
+    return rec.copy(train=train.validate(), sources=sources, eval_sets=eval_sets, step=0, rng=None, ambiguity={},
+                    parent={"path": str(parent.path.resolve()), "step": parent.step},
+                    demo=demo_src, replay_ratio=run.replay_ratio)
 
 
 def transfer(run: TransferRun, progress: bool = True) -> Path:
@@ -87,11 +84,11 @@ def transfer(run: TransferRun, progress: bool = True) -> Path:
     out = Path(run.out) if run.out is not None else default_out(parent, run.demo)
     if out.resolve() == parent.run_dir.resolve():
         raise ConfigError(f"--out {out} is the parent's own run folder; choose another")
-    meta = transfer_meta(parent, run)
+    record = transfer_record(parent, run)
     with writer_lock(out, "the run (with --resume)"):
         resume_from, clear = check_run_dir(out, run.resume, run.overwrite)
         if resume_from is not None:
-            return fit(build_session(resume_from.meta, resume_from), out, progress)
-        session = build_session(meta, init_weights=parent)  # checks the demo and replay data first
+            return fit(build_session(resume_from.record, resume_from), out, progress)
+        session = build_session(record, init_weights=parent)  # checks the demo and replay data first
         make_run_dir(out, clear)
         return fit(session, out, progress)

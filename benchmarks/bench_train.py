@@ -17,10 +17,10 @@ import torch
 
 def session(dataset: Path, batch_size: int, seed: int = 0):
     from affcli.model.config import ModelConfig, TrainConfig
-    from affcli.train import build_session, new_meta
+    from affcli.train import build_session, new_record
 
     tcfg = TrainConfig(batch_size=batch_size, seed=seed)
-    return build_session(new_meta(dataset, ModelConfig(), tcfg)), tcfg
+    return build_session(new_record(dataset, ModelConfig(), tcfg)), tcfg
 
 
 def step(s, tcfg) -> None:

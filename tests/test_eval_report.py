@@ -77,7 +77,7 @@ def test_baselines_are_first_class_models(insert_report):
         assert log[-1]["step"] == int(STEPS) and log[-1]["loss"] < log[0]["loss"]  # it trains
     # the nearest neighbour returns a real training rollout: given a training tuple's own image and
     # effect, it finds that rollout and reproduces them exactly
-    from affcli.evaluate import evaluate
+    from affcli.evaluation.tables import evaluate
 
     res = evaluate(runs / "knn", split="train", draws=1, configs=[("object", "effect")], obs=100)
     row = res.groups["all"]["object+effect"]
@@ -103,7 +103,7 @@ def test_eval_cli_tables(insert_report, tmp_path):
 def test_grasp_tables_split_by_outcome(small_grasp, tiny_cfg, tmp_path):
     run = tmp_path / "g"
     run_cli("train", str(small_grasp), "--out", str(run), "--config", str(tiny_cfg), "--steps", "30", "-q", check_rc=0)
-    from affcli.evaluate import evaluate
+    from affcli.evaluation.tables import evaluate
 
     torch.set_num_threads(1)
     res = evaluate(run, draws=2)

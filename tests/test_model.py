@@ -61,7 +61,7 @@ def test_training_lowers_nll_and_writes_the_run(grasp_run):
 
 
 def test_all_channels_reconstruct_better_than_one(grasp_run):
-    from affcli.evaluate import errors_by_configuration, session_for
+    from affcli.evaluation.tables import errors_by_configuration, session_for
 
     s = session_for(grasp_run)
     errors = errors_by_configuration(s, "train")

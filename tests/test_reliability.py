@@ -165,9 +165,9 @@ def test_wall_clock_checkpoints(small_insert, tiny, tmp_path):
 
 
 def test_eval_sets_keep_their_order_through_meta_json():
-    from affcli.train import eval_order
+    from affcli.evaluation.evaluator import eval_order
 
-    fresh = {"train": 1, "demo": 2, "test": 3}  # as new_meta / transfer_meta build them
+    fresh = {"train": 1, "demo": 2, "test": 3}  # as new_record / transfer_record build them
     assert eval_order(fresh) == eval_order(json.loads(json.dumps(fresh, sort_keys=True))) == ["demo", "test", "train"]
 
 

@@ -9,7 +9,7 @@ import numpy as np
 import torch
 
 from affcli.io import atomic_savefig
-from affcli.train import predict_batch
+from affcli.evaluation.evaluator import predict_batch
 
 MAX_JOINTS = 3  # joints drawn per agent (the first ones: the shoulder and elbow move most)
 
@@ -32,7 +32,7 @@ def plot_predictions(target, given: list[str], path: Path, n_tuples: int = 3) ->
     cols = [n for n in names if n != "object"]
     picks = np.linspace(0, len(batch.tuples) - 1, min(n_tuples, len(batch.tuples))).round().astype(int)
     fig, axes = plt.subplots(len(picks), 2 + len(cols), figsize=(3.0 * (2 + len(cols)), 2.6 * len(picks)), squeeze=False)
-    t = np.linspace(0, 1, s.meta["channels"]["T"])
+    t = np.linspace(0, 1, s.record.channels.T)
     for row, b in zip(axes, picks):
         key = ts.keys[batch.tuples[b]]
         title = f"{objects[key['object']]} / {outcomes[key['outcome']]}" if "object" in key else f"tuple {batch.tuples[b]}"
@@ -61,7 +61,7 @@ def plot_predictions(target, given: list[str], path: Path, n_tuples: int = 3) ->
             role = "given" if name in given else "generated"
             ax.set_title(f"{name} ({role}): true —, mean ± 2 std", fontsize=8)
             ax.tick_params(labelsize=7)
-    fig.suptitle(f"{s.meta['scenario']}: given {'+'.join(given)}", fontsize=10)
+    fig.suptitle(f"{s.record.scenario}: given {'+'.join(given)}", fontsize=10)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     atomic_savefig(fig, path, dpi=90)

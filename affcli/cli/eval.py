@@ -25,7 +25,7 @@ def eval_(
     import json
 
     from affcli import checkpoint as ck
-    from affcli.evaluate import result_markdown, run_eval
+    from affcli.evaluation.tables import result_markdown, run_eval
 
     run = ck.resolve(checkpoint).parent
     out = out or Path("reports") / run.name

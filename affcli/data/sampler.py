@@ -14,61 +14,15 @@ effect and hide the ambiguity that a query without UR10 input must report.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 import torch
 
 from affcli.data.normalize import Normalizer
 from affcli.data.tuples import TupleSet
 from affcli.errors import InputError
+from affcli.model.batch import Batch
+from affcli.model.blend import agent_columns, blend_weights, drop_channels
 from affcli.model.config import Channels
-
-
-@dataclass
-class Batch:
-    image: torch.Tensor  # (B, 1, H, W) normalised depth
-    obs_t: dict[str, torch.Tensor]  # channel -> (B, n_obs, 1) observation times in [0, 1]
-    obs_y: dict[str, torch.Tensor]  # channel -> (B, n_obs, d) normalised values
-    obs_mask: dict[str, torch.Tensor]  # channel -> (B, n_obs) 1 for a real observation, 0 padding
-    tgt_t: dict[str, torch.Tensor]  # channel -> (B, K, 1)
-    tgt_y: dict[str, torch.Tensor]  # channel -> (B, K, d)
-    present: torch.Tensor  # (B, C) 1 where the tuple has the channel (loss mask)
-    weights: torch.Tensor  # (B, C) blending weights: ≥ 0, sum 1 per row, 0 for channels not given
-    tuples: np.ndarray | None = None  # (B,) index of each sample's tuple in its set (evaluation batches)
-
-    def to(self, device) -> Batch:
-        move = lambda d: {k: v.to(device) for k, v in d.items()}  # noqa: E731
-        return Batch(self.image.to(device), move(self.obs_t), move(self.obs_y), move(self.obs_mask),
-                     move(self.tgt_t), move(self.tgt_y), self.present.to(device), self.weights.to(device), self.tuples)
-
-    @property
-    def given(self) -> torch.Tensor:
-        """(B, C) bool: the channels given to the model (the others are to be generated)."""
-        return self.weights > 0
-
-
-def blend_weights(given: np.ndarray, agent_cols: np.ndarray, raw: np.ndarray | None = None) -> np.ndarray:
-    """Per-channel weights of the paper's two-level convex blend, for rows of given channels.
-
-    given: (B, C) bool. agent_cols: (C,) bool, the agent channels. raw: (B, C) positive numbers
-    (random for training); None gives the query-time equal weights. Agents are combined into L^a
-    with weights raw_r / sum(raw_agents); then L^F = p^a L^a + p^e L^e + p^o L^o with the groups'
-    raw numbers (the action group uses the mean raw of its agents) normalised over present groups.
-    Returns (B, C) float32 weights that sum to 1 over each row's given channels.
-    """
-    raw = np.ones(given.shape) if raw is None else raw
-    r = np.where(given, raw, 0.0)
-    agents = r * agent_cols
-    n_agents = (given & agent_cols).sum(axis=1, keepdims=True)
-    agent_total = agents.sum(axis=1, keepdims=True)
-    p_r = np.divide(agents, agent_total, out=np.zeros_like(agents), where=agent_total > 0)
-    group_action = np.divide(agent_total, n_agents, out=np.zeros_like(agent_total), where=n_agents > 0)
-    others = r * ~agent_cols  # object and effect are groups of their own
-    total = others.sum(axis=1, keepdims=True) + group_action
-    if (total <= 0).any():
-        raise InputError("a sample has no given channel to blend")
-    return ((others + group_action * p_r) / total).astype(np.float32)
 
 
 class Sampler:
@@ -77,7 +31,7 @@ class Sampler:
     def __init__(self, sources: list[tuple[TupleSet, float]], channels: Channels, norm: Normalizer):
         self.channels = channels
         self.names = channels.names
-        self.agent_cols = np.array([n not in ("object", "effect") for n in self.names])
+        self.agent_cols = agent_columns(self.names)
         total = sum(w for _, w in sources)
         self.sources = [(_Prepared(ts, channels, norm), w / total) for ts, w in sources if w > 0]
         if not self.sources:
@@ -95,11 +49,8 @@ class Sampler:
                 parts.append(src.gather(tup, rng))
         rows, present = _concat(parts)
         B, C = present.shape
-        keep = present & (rng.random((B, C)) < keep_prob)
-        none = ~keep.any(axis=1)
-        forced = np.argmax(rng.random((B, C)) * present, axis=1)  # a random present channel
-        keep[none, forced[none]] = True
-        weights = blend_weights(keep, self.agent_cols, rng.random((B, C)) + 1e-3)
+        keep = drop_channels(present, keep_prob, rng)
+        weights = blend_weights(keep, self.agent_cols, rng.random((B, C)) + 1e-3)  # random convex blend
         n_obs = rng.integers(1, max_obs + 1, size=(B, C))
         obs_idx = rng.integers(self.channels.T, size=(B, C, max_obs))
         tgt_idx = rng.integers(self.channels.T, size=(B, C, n_targets))

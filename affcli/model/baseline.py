@@ -28,7 +28,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from affcli.data.sampler import Batch
+from affcli.model.batch import Batch
 from affcli.errors import ConfigError
 from affcli.model.cnmp import ImageDecoder, ImageEncoder, TimeFeatures, gaussian_nll, mlp
 from affcli.model.config import Channels, ModelConfig

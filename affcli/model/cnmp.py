@@ -16,7 +16,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from affcli.data.sampler import Batch
+from affcli.model.batch import Batch
 from affcli.model.config import Channels, ModelConfig
 
 LOG_2PI = math.log(2 * math.pi)

@@ -1,5 +1,5 @@
 """The model kinds a run can train (`affcli train --model`): the blended CNMP and the baselines.
-A run's meta names its kind (and the baseline's options); every kind answers `predict(batch)` and,
+A run's record names its kind (and the baseline's options); every kind answers `predict(batch)` and,
 when trainable, `loss(batch)`, so one training loop and one evaluation serve them all."""
 
 from __future__ import annotations
@@ -11,8 +11,11 @@ from affcli.model.baseline import BaselineConfig, ConcatBaseline, NearestNeighbo
 from affcli.model.cnmp import BlendedCNMP
 from affcli.model.config import Channels, ModelConfig
 
-KINDS = ("blended-cnmp", "baseline-concat", "knn")
-TRAINABLE = ("blended-cnmp", "baseline-concat")
+BLENDED = "blended-cnmp"  # ours: the paper's blended multi-channel CNMP
+CONCAT = "baseline-concat"  # Zambelli-style concatenation baseline
+KNN = "knn"  # nearest training rollout
+KINDS = (BLENDED, CONCAT, KNN)
+TRAINABLE = (BLENDED, CONCAT)
 
 
 def check_kind(kind: str) -> str:
@@ -21,25 +24,24 @@ def check_kind(kind: str) -> str:
     return kind
 
 
-def label(meta: dict) -> str:
+def label(kind: str, baseline: BaselineConfig | None = None) -> str:
     """Short name of a run's model: blended-cnmp, concat-nll-time, knn ..."""
-    kind = meta.get("model_kind", "blended-cnmp")
-    if kind == "baseline-concat":
-        return BaselineConfig(**meta["baseline"]).name
+    if kind == CONCAT:
+        return (baseline or BaselineConfig()).name
     return kind
 
 
-def build_model(meta: dict, channels: Channels, mcfg: ModelConfig, sampler=None) -> nn.Module:
-    """The model a meta describes; a fresh nearest-neighbour index needs the training sampler
-    (a loaded one gets its index from the checkpoint's buffers, sized by meta["knn_size"])."""
-    kind = meta.get("model_kind", "blended-cnmp")
-    if kind == "blended-cnmp":
+def build_model(kind: str, channels: Channels, mcfg: ModelConfig, baseline: BaselineConfig | None = None,
+                knn_size: int | None = None, sampler=None) -> nn.Module:
+    """The model of a kind; a fresh nearest-neighbour index needs the training sampler (a loaded
+    one gets its index from the checkpoint's buffers, sized by knn_size)."""
+    if kind == BLENDED:
         return BlendedCNMP(channels, mcfg)
-    if kind == "baseline-concat":
-        return ConcatBaseline(channels, mcfg, BaselineConfig(**meta.get("baseline", {})))
-    if kind == "knn":
-        if "knn_size" in meta:
-            return NearestNeighbour(channels, int(meta["knn_size"]))
+    if kind == CONCAT:
+        return ConcatBaseline(channels, mcfg, baseline or BaselineConfig())
+    if kind == KNN:
+        if knn_size is not None:
+            return NearestNeighbour(channels, int(knn_size))
         if sampler is None:
             raise InputError("a nearest-neighbour run needs its training data to build the index")
         return NearestNeighbour.from_sampler(sampler, channels)

@@ -1,4 +1,4 @@
-"""`affcli eval`: reconstruction errors per input configuration (DESIGN §6, the paper's Tables I, II).
+"""`affcli eval`: reconstruction errors per input configuration (the paper's Tables I, II).
 
 For every non-empty subset of the channels, the model is conditioned on that subset of each held-out
 tuple (one rollout per agent, drawn like in training) and generates every channel; the RMS error of
@@ -26,10 +26,11 @@ import numpy as np
 import torch
 
 from affcli import checkpoint
+from affcli.data.sources import DataSource, source_tuples
 from affcli.errors import InputError
+from affcli.evaluation.evaluator import EVAL_OBS, Evaluator, predict_batch, rms_errors
+from affcli.evaluation.loading import EvalSession, load_for_eval
 from affcli.io import atomic_write_text, output_dir
-from affcli.model.kinds import label
-from affcli.train import EVAL_OBS, Evaluator, Session, build_session, predict_batch, rms_errors, source_tuples
 
 DRAWS = 5
 
@@ -43,16 +44,13 @@ def config_name(given) -> str:
     return "+".join(given)
 
 
-def session_for(path) -> Session:
+def session_for(path) -> EvalSession:
     """The model of a checkpoint with its evaluation sets (training and held-out tuples)."""
-    ck = checkpoint.load(path)
-    s = build_session(ck.meta, init_weights=ck)
-    s.model.eval()
-    return s
+    return load_for_eval(path)
 
 
 @torch.no_grad()
-def errors_by_configuration(s: Session, split: str, configs=None) -> dict[str, dict[str, float]]:
+def errors_by_configuration(s: EvalSession, split: str, configs=None) -> dict[str, dict[str, float]]:
     """{"object+effect": {channel: RMS}, ...} on one evaluation set ("train", "test", ...), one
     draw; trajectories in physical units, the image in normalised depth."""
     out = {}
@@ -84,7 +82,7 @@ def generation_errors(table: dict) -> dict[str, float]:
     return out
 
 
-def _eval_set(s: Session, split: str, dataset: Path | None, seed: int | None) -> tuple[Evaluator, str]:
+def _eval_set(s: EvalSession, split: str, dataset: Path | None, seed: int | None) -> tuple[Evaluator, str]:
     """The evaluator and set name to use: the run's own split, or a split of another dataset; the
     draws are seeded by `seed` (None: the run's own seed, the draws of its training log)."""
     if split not in ("train", "test", "all", *s.evaluator.names):
@@ -95,12 +93,12 @@ def _eval_set(s: Session, split: str, dataset: Path | None, seed: int | None) ->
                              "its dataset has no held-out objects, pass --split train or --dataset")
         if seed is None:
             return s.evaluator, split
-        ts = s.evaluator.sampler.sources[s.evaluator.names.index(split)][0].ts
+        ts = s.evaluator.tuples(split)
     else:
         if split not in ("train", "test", "all"):
             raise InputError(f"--split must be train, test or all, got {split!r}")
-        ts = source_tuples({"path": str(Path(dataset).resolve()), "rows": split}, {})
-    seed = s.meta["train"]["seed"] if seed is None else seed
+        ts = source_tuples(DataSource(str(Path(dataset).resolve()), rows=split), {})
+    seed = s.record.train.seed if seed is None else seed
     return Evaluator({split: ts}, s.evaluator.channels, s.evaluator.norm, seed), split
 
 
@@ -109,7 +107,7 @@ class EvalTarget:
     """A loaded model and the tuple set it is evaluated on."""
 
     path: Path
-    session: Session
+    session: EvalSession
     evaluator: Evaluator
     set_name: str
     split: str
@@ -140,7 +138,7 @@ def evaluate_target(target: EvalTarget, draws: int = DRAWS, configs: list[tuple[
         raise InputError(f"--draws must be ≥ 1, got {draws}")
     s, ev, name, split, dataset, path = target.session, target.evaluator, target.set_name, target.split, target.dataset, target.path
     names = s.model.names
-    ts = ev.sampler.sources[ev.names.index(name)][0].ts
+    ts = ev.tuples(name)
     outcomes = ts.rollouts.manifest["outcomes"]
     tuple_outcome = np.array([k.get("outcome", -1) for k in ts.keys])
     groups = {"all": None, **{f"outcome={o}": i for i, o in enumerate(outcomes) if (tuple_outcome == i).any()}}
@@ -162,9 +160,9 @@ def evaluate_target(target: EvalTarget, draws: int = DRAWS, configs: list[tuple[
                              "n": vals[0][1]} for ch, vals in row.items()} for cfg, row in t.items()} for g, t in acc.items()}
     units = {"object": "normalised depth", "effect": ev.channels.effect_units or "effect units",
              **{a: "rad" for a, _ in ev.channels.agents}}
-    meta = {"checkpoint": str(checkpoint.resolve(path)), "model": label(s.meta), "scenario": s.meta["scenario"],
-            "split": split, "dataset": str(dataset or s.meta["dataset"]["path"]), "draws": draws, "channels": names,
-            "units": units, "step": int(s.meta.get("step", 0)), "n_tuples": int(ts.n),
+    meta = {"checkpoint": str(checkpoint.resolve(path)), "model": s.record.label, "scenario": s.record.scenario,
+            "split": split, "dataset": str(dataset or s.record.dataset.path), "draws": draws, "channels": names,
+            "units": units, "step": s.record.step, "n_tuples": int(ts.n),
             "obs": min(target.obs, ev.channels.T)}
     return EvalResult(meta, tables)
 

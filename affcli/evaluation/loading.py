@@ -1,0 +1,52 @@
+"""A checkpoint loaded for evaluation or analysis: its model and its evaluation sets, with no
+optimizer and no training sources (so a checkpoint can be evaluated although the training data
+moved on; a changed store is reported, not refused)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+
+from affcli import checkpoint
+from affcli.data.sources import source_tuples
+from affcli.errors import ConfigError
+from affcli.evaluation.evaluator import Evaluator
+from affcli.model.config import TrainConfig
+from affcli.model.kinds import build_model
+from affcli.run_record import RunRecord
+
+
+@dataclass
+class EvalSession:
+    path: Path  # the checkpoint folder
+    record: RunRecord
+    model: torch.nn.Module  # in eval mode
+    evaluator: Evaluator  # the run's own evaluation sets ("train", "test", "demo")
+    device: torch.device
+
+
+def pick_device(tcfg: TrainConfig) -> torch.device:
+    """The torch device (and CPU thread count) a run's config asks for."""
+    if tcfg.threads:
+        torch.set_num_threads(tcfg.threads)
+    device = torch.device("cuda" if tcfg.device in ("auto", "cuda") and torch.cuda.is_available() else "cpu")
+    if tcfg.device == "cuda" and device.type != "cuda":
+        raise ConfigError("train.device is cuda but no CUDA device is available")
+    return device
+
+
+def load_for_eval(path: Path) -> EvalSession:
+    ck = checkpoint.load(path)
+    rec = ck.record
+    device = pick_device(rec.train)
+    cache: dict = {}
+    evaluator = Evaluator({name: source_tuples(src, cache, strict=False) for name, src in rec.eval_sets.items()},
+                          rec.channels, rec.norm, rec.train.seed)
+    torch.manual_seed(rec.train.seed)  # as training does before building the model
+    model = build_model(rec.model_kind, rec.channels, rec.model, rec.baseline, rec.knn_size)
+    checkpoint.load_weights(model, ck)
+    model.to(device)
+    model.eval()
+    return EvalSession(ck.path, rec, model, evaluator, device)

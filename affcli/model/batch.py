@@ -1,0 +1,33 @@
+"""The model's input: a batch of affordance tuples, every tensor with its shape. Defined in the
+model layer so that the data layer (affcli/data/sampler.py) builds batches for the model without the
+model importing the data layer (docs/architecture.md, "Layers")."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+
+@dataclass
+class Batch:
+    image: torch.Tensor  # (B, 1, H, W) normalised depth
+    obs_t: dict[str, torch.Tensor]  # channel -> (B, n_obs, 1) observation times in [0, 1]
+    obs_y: dict[str, torch.Tensor]  # channel -> (B, n_obs, d) normalised values
+    obs_mask: dict[str, torch.Tensor]  # channel -> (B, n_obs) 1 for a real observation, 0 padding
+    tgt_t: dict[str, torch.Tensor]  # channel -> (B, K, 1)
+    tgt_y: dict[str, torch.Tensor]  # channel -> (B, K, d)
+    present: torch.Tensor  # (B, C) 1 where the tuple has the channel (loss mask)
+    weights: torch.Tensor  # (B, C) blending weights: ≥ 0, sum 1 per row, 0 for channels not given
+    tuples: np.ndarray | None = None  # (B,) index of each sample's tuple in its set (evaluation batches)
+
+    def to(self, device) -> Batch:
+        move = lambda d: {k: v.to(device) for k, v in d.items()}  # noqa: E731
+        return Batch(self.image.to(device), move(self.obs_t), move(self.obs_y), move(self.obs_mask),
+                     move(self.tgt_t), move(self.tgt_y), self.present.to(device), self.weights.to(device), self.tuples)
+
+    @property
+    def given(self) -> torch.Tensor:
+        """(B, C) bool: the channels given to the model (the others are to be generated)."""
+        return self.weights > 0
