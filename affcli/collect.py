@@ -90,7 +90,7 @@ def layout(name: str, cfg: dict, seed: int):
         "image_size": [H, W],
         "seed": seed,
         "pybullet_version": str(p.getAPIVersion()),
-        # which rollouts form one affordance tuple (DESIGN §2): rollouts that agree on these keys
+        # which rollouts form one affordance tuple (docs/architecture.md, "Vocabulary"): rollouts that agree on these keys
         # (row arrays such as object/outcome, or 1-element extras such as direction) are equivalent;
         # "rollout" makes every rollout its own tuple (continuous tasks such as move)
         "tuple_by": list(getattr(mod, "TUPLE_BY", ("object", "outcome"))),

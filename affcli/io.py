@@ -1,4 +1,4 @@
-"""File formats of query inputs and outputs (DESIGN §5).
+"""File formats of query inputs and outputs (docs/model.md, `affcli query`).
 
 Trajectories: `.npy` (T, d) = a full trajectory on uniform normalised time t in [0, 1]; `.npz` with
 `t (n,)` and `y (n, d)` = sparse observations (e.g. only the final object position at t = 1); `.csv`

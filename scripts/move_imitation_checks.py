@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from affcli import imitate as im
+from affcli import imitation as im
 from affcli.data.tuples import load_rollouts
 from affcli.sim.control import AgentFactory
 from affcli.sim.world import World

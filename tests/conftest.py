@@ -55,3 +55,20 @@ def small_grasp(tmp_path_factory):
     out = tmp_path_factory.mktemp("grasp") / "grasp.zarr"
     run_cli("collect", "grasp", "-k", "2", "--out", str(out), "-q", check_rc=0)
     return out
+
+
+def tiny_record():
+    """A small valid run record (no data behind it) for tests of the record and checkpoint files."""
+    import numpy as np
+
+    from affcli.data.normalize import Normalizer
+    from affcli.data.sources import DataSource
+    from affcli.model.config import Channels, ModelConfig, TrainConfig
+    from affcli.run_record import RunRecord
+
+    src = DataSource("/data/insert.zarr", "abc", objects=None)
+    norm = Normalizer({"object": np.ones(1, np.float32), "effect": np.zeros(3, np.float32)},
+                      {"object": np.ones(1, np.float32), "effect": np.ones(3, np.float32)})
+    return RunRecord("blended-cnmp", ModelConfig(), TrainConfig(), Channels((64, 64), 3, (("ur10", 7),), 100, "N"),
+                     norm, "insert", src, [src.with_rows("train", 1.0)],
+                     {"train": src.with_rows("train"), "test": src.with_rows("test")}, ["a", "b"], ["inserted"])

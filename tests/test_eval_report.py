@@ -94,6 +94,10 @@ def test_eval_cli_tables(insert_report, tmp_path):
     assert {r["given"] for r in rows} == set(data["groups"]["all"]) and len(data["groups"]["all"]) == 7
     assert all(float(r["rms_std"]) >= 0 for r in rows)
     assert (out / "predictions-effect+ur10.png").exists() and "| output \\ given |" in (out / "table.md").read_text()
+    # stdout is a pipe here (as in a CI log or `| cat`): the tables come as plain markdown with numbers
+    plain = run_cli("eval", str(run), "--out", str(tmp_path / "ev1"), "--draws", "3", check_rc=0).stdout
+    assert "| output \\ given |" in plain and "…" not in plain
+    assert (out / "table.md").read_text().split("\n## ")[1] in plain
     again = json.loads(run_cli("eval", str(run), "--out", str(tmp_path / "ev2"), "--draws", "3", "--json", check_rc=0).stdout)
     assert again["groups"] == data["groups"]  # seeded draws: the same table
     other = json.loads(run_cli("eval", str(run), "--out", str(tmp_path / "ev3"), "--draws", "3", "--json", "--seed", "5", check_rc=0).stdout)
@@ -118,7 +122,7 @@ def test_bad_input_exits_2(insert_report, small_insert, tmp_path):
     run = insert_report / "runs" / "blended-s0"
     cases = [
         (["eval", str(tmp_path / "missing")], "does not exist"),
-        (["eval", str(run), "--split", "nope"], "no 'nope' evaluation set"),
+        (["eval", str(run), "--split", "nope"], "--split must be train, test or all"),
         (["eval", str(run), "--plot-given", "object+kuka", "--out", str(tmp_path / "e")], "unknown channel"),
         (["report", "bowling"], "unknown scenario"),
         (["report", "insert", "--baselines", "svm", "--runs", str(tmp_path / "r")], "unknown baseline"),

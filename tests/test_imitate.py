@@ -54,7 +54,7 @@ def test_all_executes_and_writes_the_table(move_run, tmp_path):
 def test_recorded_action_replays_to_its_effect(move_run):
     """The execution path itself: a stored robot rollout's joints (T = 100, measured), played with
     the duration read from them, bring the object where the recording says it went."""
-    from affcli import imitate as im
+    from affcli import imitation as im
     from affcli.sim.control import AgentFactory
     from affcli.sim.world import World
 
@@ -114,7 +114,7 @@ def _with_threshold(run, tmp_path, value: float):
 
 
 def test_ambiguous_action_is_refused_unless_forced(move_run, tmp_path):
-    from affcli import imitate as im
+    from affcli import imitation as im
 
     torch.set_num_threads(1)
     _, demos, run = move_run
@@ -135,7 +135,7 @@ def test_ambiguous_action_is_refused_unless_forced(move_run, tmp_path):
 
 
 def test_joint_limit_clipping_is_reported(move_run, monkeypatch):
-    from affcli import imitate as im
+    from affcli import imitation as im
     from affcli.sim.control import AgentFactory
     from affcli.sim.world import World
 

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import REPO, TINY_MODEL, run_cli
+from conftest import REPO, TINY_MODEL, run_cli, tiny_record
 
 pytestmark = pytest.mark.heavy  # real collections / training runs: not in the fast tier
 
@@ -177,15 +177,16 @@ def test_failed_checkpoint_save_leaves_no_temporary_folder(tmp_path, monkeypatch
     from affcli import checkpoint
 
     model = torch.nn.Linear(2, 2)
-    checkpoint.save(tmp_path, {"step": 1}, model, None)
+    checkpoint.save(tmp_path, tiny_record().copy(step=1), model, None)
 
     def full_disk(*args, **kwargs):
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(checkpoint, "_write_json", full_disk)
+    monkeypatch.setattr(checkpoint, "write_meta", full_disk)
     with pytest.raises(OSError):
-        checkpoint.save(tmp_path, {"step": 2}, model, None)
+        checkpoint.save(tmp_path, tiny_record().copy(step=2), model, None)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["ckpt-00000001", "latest"]
+    assert checkpoint.load(tmp_path).step == 1
 
 
 def test_query_inputs_are_bounded_and_typed(tmp_path):

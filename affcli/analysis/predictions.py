@@ -26,7 +26,7 @@ def plot_predictions(target, given: list[str], path: Path, n_tuples: int = 3) ->
     batch = target.batch(given)
     pred = {k: (m.cpu().numpy(), sd.cpu().numpy()) for k, (m, sd) in predict_batch(s.model, batch.to(s.device)).items()}
     names, norm = s.model.names, evaluator.norm
-    ts = evaluator.sampler.sources[evaluator.names.index(set_name)][0].ts
+    ts = evaluator.tuples(set_name)
     objects = [o["name"] for o in ts.rollouts.manifest["objects"]]
     outcomes = ts.rollouts.manifest["outcomes"]
     cols = [n for n in names if n != "object"]

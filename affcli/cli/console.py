@@ -9,6 +9,19 @@ def stdout_console():
     return Console()
 
 
+def print_markdown(text: str) -> None:
+    """Markdown on stdout: rendered in a terminal; as plain markdown text when stdout is a pipe or a
+    file (a CI log, `| cat`), where rich would squeeze a wide table into cells of `0.…`."""
+    import sys
+
+    if sys.stdout.isatty():
+        from rich.markdown import Markdown
+
+        stdout_console().print(Markdown(text))
+    else:
+        print(text)
+
+
 def echo_checkpoint(path) -> None:
     """The result of train/transfer on stdout: the checkpoint and its last held-out errors."""
     import json

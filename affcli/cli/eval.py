@@ -25,7 +25,8 @@ def eval_(
     import json
 
     from affcli import checkpoint as ck
-    from affcli.evaluation.tables import result_markdown, run_eval
+    from affcli.analysis.eval_outputs import run_eval
+    from affcli.evaluation.tables import result_markdown
 
     run = ck.resolve(checkpoint).parent
     out = out or Path("reports") / run.name
@@ -34,9 +35,7 @@ def eval_(
     if as_json:
         print(json.dumps(res.to_json(), indent=1))
     else:
-        from rich.markdown import Markdown
+        from affcli.cli.console import print_markdown
 
-        from affcli.cli.console import stdout_console
-
-        stdout_console().print(Markdown(result_markdown(res)))
+        print_markdown(result_markdown(res))
         print("wrote " + ", ".join(str(f) for f in files))

@@ -33,7 +33,7 @@ def imitate(
     import json
     import sys
 
-    from affcli.imitate import ImitateConfig, imitate as run
+    from affcli.imitation import ImitateConfig, imitate as run
 
     ic = ImitateConfig(checkpoint, demo, index, all_, object_, effect, execute, force, threshold / 100.0,
                        effect_points, video, video_fps, out, export_rate, seed)
@@ -61,7 +61,7 @@ def _print(outcome, all_: bool) -> None:
     from rich.console import Console
     from rich.table import Table
 
-    from affcli.imitate import CLASSES
+    from affcli.imitation import CLASSES
 
     # the per-kind table is 10 columns wide: don't let a pipe's default 80 columns wrap it into mush
     console = Console() if sys.stdout.isatty() else Console(width=130)

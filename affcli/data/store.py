@@ -1,4 +1,4 @@
-"""The dataset store: one Zarr v3 group per collected scenario (DESIGN.md §3).
+"""The dataset store: one Zarr v3 group per collected scenario (docs/reliability.md for its guarantees).
 
 Layout on disk (a LocalStore directory, e.g. ``datasets/grasp.zarr``)::
 

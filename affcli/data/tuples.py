@@ -1,4 +1,4 @@
-"""Affordance tuples (DESIGN §2): rollouts that share object, task and outcome, possibly from several
+"""Affordance tuples (docs/architecture.md, "Vocabulary"): rollouts that share object, task and outcome, possibly from several
 agents, are equivalent; training samples whole tuples so that the model learns one latent for all of
 them. This module loads a dataset store into memory and groups its rows into tuples.
 

@@ -75,7 +75,7 @@ def generation_errors(table: dict) -> dict[str, float]:
     """Per channel: the mean RMS over the configurations that do not give it (pure generation;
     the error of a given channel is mostly how well the model reads its own input)."""
     out = {}
-    for channel in {c for row in table.values() for c in row}:
+    for channel in dict.fromkeys(c for row in table.values() for c in row):  # table order, not a set's hash order
         vals = [row[channel]["mean"] for cfg, row in table.items() if channel in row and channel not in cfg.split("+")]
         if vals:
             out[channel] = float(np.mean(vals))
@@ -216,24 +216,3 @@ def write_result(res: EvalResult, out: Path) -> list[Path]:
     for name, text in files.items():
         atomic_write_text(out / name, text)
     return [out / n for n in files]
-
-
-def run_eval(path: Path, out: Path, split: str = "test", dataset: Path | None = None, draws: int = DRAWS,
-             plot_given: list[list[str]] | None = None, seed: int | None = None, obs: int = EVAL_OBS) -> tuple[EvalResult, list[Path]]:
-    """`affcli eval`: the tables (md, json, csv) and prediction figures (one per configuration in
-    plot_given; default: the object alone, and every channel) in `out`."""
-    from affcli.analysis.predictions import plot_predictions
-
-    output_dir(out, create=False)  # refuse a bad --out before the evaluation runs
-    target = prepare(path, split, dataset, seed, obs)
-    names = target.session.model.names
-    for given in plot_given or []:
-        unknown = [g for g in given if g not in names]
-        if unknown:
-            raise InputError(f"--plot-given: unknown channel(s) {unknown}; this model has {names}")
-    res = evaluate_target(target, draws)
-    files = write_result(res, out)
-    for given in plot_given if plot_given is not None else [["object"], names]:
-        files.append(plot_predictions(target, list(given), out / f"predictions-{config_name(given)}.png"))
-    return res, files
-

@@ -1,4 +1,4 @@
-"""The two baselines of DESIGN §6, trained and evaluated through the same pipeline as the blended CNMP
+"""The two baselines of docs/evaluation.md, trained and evaluated through the same pipeline as the blended CNMP
 (`affcli train --model ...`, `affcli eval`): both take a `Batch` and answer `predict(batch)` with a
 mean and a std for every channel on the batch's target times, like `BlendedCNMP.predict`.
 

@@ -1,4 +1,4 @@
-"""The blended multi-channel Conditional Neural Movement Primitive (paper §III-B, DESIGN §4).
+"""The blended multi-channel Conditional Neural Movement Primitive (paper §III-B; docs/model.md).
 
 encode: every channel -> a latent of size Z (trajectory channels: an MLP over (t, y) observation
 points, averaged over the points; the object: a CNN over the normalised depth image).

@@ -1,0 +1,106 @@
+"""The report's runs, every step resumable: the dataset (collected when missing), training runs
+(a finished one is found, an interrupted one resumes) and evaluations cached next to their run
+(keyed by checkpoint step and draws), plus the mean over seeds of the evaluation tables."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from affcli import checkpoint
+from affcli.errors import InputError
+from affcli.evaluation.evaluator import EVAL_OBS
+from affcli.evaluation.tables import evaluate_target, prepare, write_result
+from affcli.io import atomic_write_text
+from affcli.model.baseline import BaselineConfig
+from affcli.model.config import load_config_file
+from affcli.model.kinds import BLENDED, KNN
+from affcli.report.plan import ReportPlan
+from affcli.train import TrainRun, train
+
+
+def say(text: str) -> None:
+    print(f"affcli report: {text}", file=sys.stderr, flush=True)
+
+
+def store_complete(path: Path) -> bool:
+    """A finished dataset store; a missing or unfinished one is collected (a partial store resumes)."""
+    from affcli.data.store import DatasetStore
+
+    try:
+        return DatasetStore.open(path).complete
+    except Exception:
+        return False
+
+
+def finished(run_dir: Path, steps: int | None = None) -> Path | None:
+    """The final checkpoint of a run that reached `steps` (default: its own configured steps); an
+    index (knn) is finished once saved. None when the run is missing or unfinished."""
+    try:
+        ck = checkpoint.load(run_dir)
+    except InputError:
+        return None
+    target = ck.record.train.steps if steps is None else steps
+    return ck.path if ck.step >= target or ck.record.model_kind == KNN else None
+
+
+def ensure_dataset(plan: ReportPlan) -> Path:
+    from affcli.collect import CollectConfig, collect
+
+    if store_complete(plan.dataset):
+        return plan.dataset
+    say(f"collecting {plan.dataset}")
+    collect(CollectConfig(plan.scenario, plan.dataset, plan.seed, rollouts_per_object=plan.rollouts_per_object), progress=False)
+    return plan.dataset
+
+
+def ensure_run(plan: ReportPlan, name: str, kind: str = BLENDED, seed: int = 0,
+               baseline: BaselineConfig | None = None, objects: list[str] | None = None, steps: int | None = None) -> Path:
+    """Train (or resume, or just find) one run; returns its final checkpoint."""
+    mcfg, tcfg = load_config_file(plan.config)
+    tcfg.seed = seed
+    if (steps or plan.steps) is not None:
+        tcfg.steps = steps or plan.steps
+    if plan.threads:
+        tcfg.threads = plan.threads
+    out = plan.runs / name
+    done = finished(out)
+    if done is not None:
+        return done
+    say(f"training {out}")
+    return train(TrainRun(plan.dataset, out, mcfg, tcfg, resume=True, kind=kind,
+                          baseline=baseline or BaselineConfig(), objects=objects), progress=False)
+
+
+def cached_eval(plan: ReportPlan, ckpt: Path, obs: int = EVAL_OBS) -> dict:
+    """table.json of a checkpoint's held-out evaluation, computed once per (step, draws, obs)."""
+    path = ckpt.parent / f"eval-test-d{plan.draws}-o{obs}.json"
+    step = checkpoint.load(ckpt).step
+    if path.exists():
+        cached = json.loads(path.read_text())
+        if cached.get("step") == step and Path(cached.get("checkpoint", "")).name == Path(ckpt).name:
+            return cached
+    target = prepare(ckpt, "test", obs=obs)
+    res = evaluate_target(target, plan.draws)
+    write_result(res, plan.out / "runs" / (ckpt.parent.name + ("" if obs == EVAL_OBS else "-whole")))
+    data = res.to_json()
+    atomic_write_text(path, json.dumps(data))
+    return data
+
+
+def aggregate(results: list[dict]) -> dict:
+    """Mean ± std over seeds of each cell's draw-mean: group -> config -> channel -> stats."""
+    out: dict = {}
+    for g, table in results[0]["groups"].items():
+        out[g] = {}
+        for cfg, row in table.items():
+            out[g][cfg] = {}
+            for ch, v in row.items():
+                vals = [r["groups"][g][cfg][ch]["mean"] for r in results]
+                out[g][cfg][ch] = {"mean": float(np.mean(vals)), "n": v["n"], "seeds": len(vals)}
+                if len(vals) > 1:  # a spread over seeds needs more than one
+                    out[g][cfg][ch]["std"] = float(np.std(vals))
+    return out
