@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 
 from affcli.data.inspect import dataset_info
+from affcli.data.stats import compute_stats
 from affcli.data.store import (
     FORMAT,
     ArraySpec,
     DatasetStore,
-    compute_stats,
 )
 from affcli.errors import InputError, StoreError
 

@@ -296,7 +296,7 @@ def test_arrays_describe_themselves_to_plain_zarr(tmp_path: Path) -> None:
 
 def test_attributes_change_no_data_chunking_or_manifest(tmp_path: Path, monkeypatch) -> None:
     new = build(tmp_path / "new.zarr")
-    monkeypatch.setattr(store_mod, "_array_metadata", lambda name, spec, manifest: ({}, None))
+    monkeypatch.setattr(store_mod, "array_metadata", lambda name, spec, manifest: ({}, None))
     old = build(tmp_path / "old.zarr")
     monkeypatch.undo()
     for name in ARRAYS:

@@ -24,39 +24,8 @@ and new rows is replaced as a whole, so its committed rows are identical in the 
 Single writer only: exactly one process (the collector's main process) may append to a store.
 Two writers would race on the read-modify-write of shared chunks and of the manifest.
 
-Self-description (for tools that open the store with plain zarr). Only rows ``[0, committed)`` of
-any array hold data, ``committed`` being the root attribute ``affcli.committed`` (the group
-``rollouts`` says so in its ``description`` attribute). Every array has zarr v3 ``dimension_names``,
-the first always ``"rollout"``::
-
-    agent, action, object, outcome, seed   ("rollout",)
-    effect                                 ("rollout", "time", "effect_dim")
-    depth                                  ("rollout", "y", "x")
-    joints/<agent>                         ("rollout", "time", "joint")
-    anything else (scenario extras)        ("rollout", "axis1", "axis2", ...)
-
-and these attributes (schema ``affcli_schema`` = 1; keys not listed are absent)::
-
-    affcli_schema  int        1, the version of this attribute schema
-    description    str        what one row holds
-    units          str        unit of every value: depth "m"; effect the manifest's effect.units
-                              (e.g. "m", "N"); joints "mixed" (see column_units) or "rad"; codes
-                              "code into manifest <table>"; absent where unknown (seed, extras)
-    code_table     str        codes only: the manifest key that the codes index ("agents": the
-                              order of its keys; roll's direction extra: "directions")
-    effect_name    str        effect only: the manifest's effect.name (e.g. "object_displacement")
-    column_names   list[str]  joints only: one per column, the manifest's agents[a].joints
-    column_units   list[str]  joints only: "rad" for each arm joint angle, "1" for the column named
-                              gripper_closure (the last one in affcli: 0 open .. 1 commanded fully
-                              closed; see sim/robots.py)
-    agent          str        joints only: the agent whose rows these are
-    agent_code     int        joints only: that agent's code in rollouts/agent
-    padding        str        joints only: rows whose rollouts/agent != agent_code are zero padding
-                              (another agent acted)
-
-They are written once at create (array metadata is never rewritten) and are pure metadata: data,
-chunking and codecs are unchanged, and so is the manifest (no effect on ``config_hash``). Stores
-written before they existed have none and are read and validated exactly as before.
+Self-description for other tools (dimension names, units, padding): affcli/data/manifest.py.
+Normalisation statistics: affcli/data/stats.py.
 """
 
 from __future__ import annotations
@@ -79,12 +48,13 @@ import zarr
 from zarr.storage import LocalStore
 
 from affcli import __version__
+from affcli.data.manifest import ARRAY_SCHEMA, MANIFEST_ATTR, TABLE_KEYS, array_metadata, is_int, json_kind, manifest_problems
+from affcli.data.stats import compute_stats, stats_problems
 from affcli.errors import InputError, StoreError
 
 FORMAT = "affcli-dataset"
 FORMAT_VERSION = 1
 
-MANIFEST_ATTR = "affcli"  # root attribute that holds the manifest
 ARRAYS_GROUP = "rollouts"
 # Keys of the caller's manifest that define "the same collection run": resume only continues a
 # store whose hash over these matches.
@@ -103,15 +73,8 @@ OWNED_KEYS = (
 # (a 128x128 float32 depth row is 64 KiB, so 64 rows make a 4 MiB chunk).
 MAX_CHUNK_ROWS = 64
 TARGET_CHUNK_BYTES = 8 * 2**20
-STD_FLOOR = 1e-6
 # Rows per block when scanning a whole array (stats, validate), to bound memory.
 SCAN_ROWS = 256
-# Version of the per-array attribute schema (module doc); absent on stores written before it.
-ARRAY_SCHEMA = 1
-# Row arrays whose values are codes into a manifest table.
-CODE_TABLES = {"agent": "agents", "action": "actions", "object": "objects", "outcome": "outcomes"}
-# Manifest tables that open() requires (the code arrays index them).
-TABLE_KEYS = ("agents", "objects", "actions", "outcomes")
 # At most this many problems are spelled out in open()'s one-line refusal.
 OPEN_PROBLEMS_SHOWN = 5
 
@@ -224,7 +187,7 @@ class DatasetStore:
             for name, spec in arrays.items():
                 row_bytes = max(1, math.prod(spec.shape) * np.dtype(spec.dtype).itemsize)
                 chunk_rows = max(1, min(MAX_CHUNK_ROWS, TARGET_CHUNK_BYTES // row_bytes, n_rows or 1))
-                attributes, dimension_names = _array_metadata(name, spec, full)
+                attributes, dimension_names = array_metadata(name, spec, full)
                 group.create_array(
                     f"{ARRAYS_GROUP}/{name}",
                     shape=(n_rows, *spec.shape),
@@ -277,7 +240,7 @@ class DatasetStore:
             )
         store = cls(path, group, manifest, writable=writable)
         if check:
-            problems = store._structure_problems() + _manifest_problems(manifest)
+            problems = store._structure_problems() + manifest_problems(manifest)
             if not problems:  # the chunk check needs arrays that match the manifest
                 problems = store._missing_chunk_problems()
             if problems:
@@ -452,7 +415,7 @@ class DatasetStore:
     def validate(self) -> None:
         """Check everything; one StoreError that lists every problem found."""
         structure = self._structure_problems()
-        tables = _manifest_problems(self._manifest)  # includes "lacks" for the TABLE_KEYS
+        tables = manifest_problems(self._manifest)  # includes "lacks" for the TABLE_KEYS
         problems = structure + tables
         m = self._manifest
         if m.get("status") != "complete":
@@ -465,7 +428,7 @@ class DatasetStore:
         if not structure and not tables:  # content checks need arrays and tables that match the manifest
             problems += self._missing_chunk_problems()
             problems += self._content_problems()
-            problems += _stats_problems(m.get("stats"), self.specs)
+            problems += stats_problems(m.get("stats"), self.specs)
         if problems:
             raise StoreError(f"{self.path} is not a valid affcli dataset:\n  - " + "\n  - ".join(problems))
 
@@ -474,9 +437,9 @@ class DatasetStore:
         m = self._manifest
         problems: list[str] = []
         n_rows, committed = m.get("n_rows"), m.get("committed")
-        if not _is_int(n_rows) or n_rows < 0:
+        if not is_int(n_rows) or n_rows < 0:
             problems.append(f"manifest n_rows is {n_rows!r}, not a non-negative integer")
-        if not _is_int(committed) or committed < 0 or (_is_int(n_rows) and committed > n_rows):
+        if not is_int(committed) or committed < 0 or (is_int(n_rows) and committed > n_rows):
             problems.append(f"manifest committed is {committed!r}, not an integer in 0..n_rows ({n_rows!r})")
         if m.get("status") not in ("writing", "complete"):
             problems.append(f"manifest status is {m.get('status')!r}")
@@ -581,93 +544,6 @@ class DatasetStore:
             self._group.attrs.put({MANIFEST_ATTR: self._manifest})
         except OSError as err:
             raise StoreError(f"cannot write the manifest of {self.path}: {err}") from err
-
-
-# ---------------------------------------------------------------------- statistics
-
-
-def compute_stats(store: DatasetStore) -> dict[str, Any]:
-    """Per-channel mean/std/min/max over committed rows, for normalisation.
-
-    effect: per dim over rows x time; joints/<agent>: per dof over that agent's rows only;
-    depth: scalars over all pixels. std is floored at 1e-6 so that dividing by it is safe.
-    """
-    specs = store.specs
-    agents = list(store.manifest["agents"])
-    stats: dict[str, Any] = {}
-    if "effect" in specs:
-        dim = specs["effect"].shape[-1]
-        stats["effect"] = _channel_stats((block for _, block in store.blocks("effect")), dim)
-    if "depth" in specs:
-        pixels = (block.reshape(-1, 1) for _, block in store.blocks("depth"))
-        stats["depth"] = _channel_stats(pixels, 1, scalar=True)
-    for code, agent in enumerate(agents):
-        name = f"joints/{agent}"
-        if name not in specs:
-            continue
-
-        def own_rows(name: str = name, code: int = code) -> Iterator[np.ndarray]:
-            # Padded layout: keep only this agent's rows; the others are zeros.
-            for start, block in store.blocks(name):
-                codes = store.read("agent", slice(start, start + len(block)))
-                yield block[codes == code]
-
-        stats[name] = _channel_stats(own_rows(), specs[name].shape[-1])
-    return stats
-
-
-def _channel_stats(blocks: Iterator[np.ndarray], channels: int, scalar: bool = False) -> dict[str, Any]:
-    """Stats per channel (last axis) over a stream of blocks (..., C); float64 sums keep precision."""
-    count, total, total_sq = 0, None, None
-    lo, hi = None, None
-    for block in blocks:
-        if block.size == 0:
-            continue
-        flat = block.reshape(-1, block.shape[-1]).astype(np.float64)  # (rows*time, C)
-        count += len(flat)
-        total = flat.sum(0) if total is None else total + flat.sum(0)
-        total_sq = (flat**2).sum(0) if total_sq is None else total_sq + (flat**2).sum(0)
-        lo = flat.min(0) if lo is None else np.minimum(lo, flat.min(0))
-        hi = flat.max(0) if hi is None else np.maximum(hi, flat.max(0))
-    if count == 0:
-        # No rows (e.g. an agent that never acted): identity normalisation.
-        mean, std = np.zeros(channels), np.ones(channels)
-        lo, hi = np.zeros(channels), np.zeros(channels)
-    else:
-        mean = total / count
-        std = np.sqrt(np.maximum(total_sq / count - mean**2, 0.0))
-    std = np.maximum(std, STD_FLOOR)
-
-    def out(v: np.ndarray) -> Any:
-        return float(v[0]) if scalar else [float(x) for x in v]
-
-    return {"mean": out(mean), "std": out(std), "min": out(lo), "max": out(hi), "count": int(count)}
-
-
-def _stats_problems(stats: Any, specs: dict[str, ArraySpec]) -> list[str]:
-    if not isinstance(stats, dict) or not stats:
-        return ["stats are missing (finalize computes them)"]
-    problems = []
-    for name in specs:
-        if (name == "effect" or name == "depth" or name.startswith("joints/")) and name not in stats:
-            problems.append(f"stats lack {name!r}")
-    for name, entry in stats.items():
-        values = _numbers(entry)
-        if not values or not all(math.isfinite(v) for v in values):
-            problems.append(f"stats for {name!r} are empty or not finite")
-    return problems
-
-
-def _numbers(obj: Any) -> list[float]:
-    if isinstance(obj, bool):
-        return []
-    if isinstance(obj, int | float):
-        return [float(obj)]
-    if isinstance(obj, dict):
-        return [v for value in obj.values() for v in _numbers(value)]
-    if isinstance(obj, list):
-        return [v for value in obj for v in _numbers(value)]
-    return []
 
 
 # ---------------------------------------------------------------------- helpers
@@ -782,10 +658,6 @@ def _read_manifest_or_none(path: Path) -> dict[str, Any] | None:
     return manifest
 
 
-def _is_int(value: Any) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool)
-
-
 def _error_text(err: BaseException, limit: int = 200) -> str:
     """``Type: message`` on one line (zarr and numcodecs messages may span lines), at most ~limit chars."""
     text = " ".join(str(err).split())
@@ -805,152 +677,8 @@ def _check_root_json(path: Path) -> None:
         raise StoreError(f"{path} is not a Zarr v3 group (zarr.json is not readable JSON: {_error_text(err)})") from err
     if not isinstance(root, dict):
         raise StoreError(
-            f"{path} is not a Zarr v3 group (zarr.json holds a JSON {_json_kind(root)}, not an object)"
+            f"{path} is not a Zarr v3 group (zarr.json holds a JSON {json_kind(root)}, not an object)"
         )
-
-
-def _json_kind(value: Any) -> str:
-    if isinstance(value, dict):
-        return "object"
-    if isinstance(value, list):
-        return "list"
-    if isinstance(value, str):
-        return "string"
-    if isinstance(value, bool) or value is None:
-        return "literal"
-    if isinstance(value, int | float):
-        return "number"
-    return type(value).__name__
-
-
-def _manifest_problems(m: dict[str, Any]) -> list[str]:
-    """The manifest tables have the shapes that readers rely on (cheap: the manifest only).
-
-    agents: {name: {"dof": int >= 1, ...}} (codes index its key order); objects: [{"name": str, ...}];
-    actions, outcomes: [str]; effect (if present): {...}; tuple_by (if present): [str].
-    """
-    problems: list[str] = []
-    for key in TABLE_KEYS:
-        if key not in m:
-            problems.append(f"manifest lacks {key!r}")
-    agents = m.get("agents")
-    if "agents" in m:
-        if not isinstance(agents, dict):
-            problems.append(
-                f"manifest agents is a JSON {_json_kind(agents)}, expected an object name -> {{dof, joints, ...}}"
-            )
-        else:
-            arrays = m.get("arrays") if isinstance(m.get("arrays"), dict) else {}
-            for name, entry in agents.items():
-                if not isinstance(entry, dict) or not _is_int(entry.get("dof")) or entry["dof"] < 1:
-                    dof = entry.get("dof") if isinstance(entry, dict) else None
-                    problems.append(f"manifest agents[{name!r}] has no positive integer dof (got {dof!r})")
-                    continue
-                spec = arrays.get(f"joints/{name}")
-                shape = spec.get("shape") if isinstance(spec, dict) else None
-                if isinstance(shape, list) and shape and shape[-1] != entry["dof"]:
-                    problems.append(
-                        f"manifest agents[{name!r}] has dof {entry['dof']}, array joints/{name} has {shape[-1]} columns"
-                    )
-    objects = m.get("objects")
-    if "objects" in m:
-        if not isinstance(objects, list):
-            problems.append(f"manifest objects is a JSON {_json_kind(objects)}, expected a list of {{name, ...}}")
-        else:
-            bad = [i for i, obj in enumerate(objects) if not isinstance(obj, dict) or not isinstance(obj.get("name"), str)]
-            if bad:
-                problems.append(f"manifest objects[{bad[0]}] is not an object with a string name")
-    for key in ("actions", "outcomes"):
-        table = m.get(key)
-        if key in m and (not isinstance(table, list) or not all(isinstance(x, str) for x in table)):
-            problems.append(f"manifest {key} is not a list of names")
-    if "effect" in m and not isinstance(m["effect"], dict):
-        problems.append(f"manifest effect is a JSON {_json_kind(m['effect'])}, expected an object {{name, units, dim}}")
-    elif "effect" in m and "dim" in m["effect"] and not (_is_int(m["effect"]["dim"]) and m["effect"]["dim"] >= 1):
-        problems.append(f"manifest effect dim is {m['effect']['dim']!r}, expected a positive integer")
-    if "T" in m and not (_is_int(m["T"]) and m["T"] >= 1):
-        problems.append(f"manifest T is {m['T']!r}, expected a positive integer (time points per trajectory)")
-    size = m.get("image_size")
-    if "image_size" in m and not (isinstance(size, list) and len(size) == 2 and all(_is_int(v) and v >= 1 for v in size)):
-        problems.append(f"manifest image_size is {size!r}, expected [H, W] of positive integers")
-    if "tuple_by" in m and (not isinstance(m["tuple_by"], list) or not all(isinstance(x, str) for x in m["tuple_by"])):
-        problems.append("manifest tuple_by is not a list of key names")
-    return problems
-
-
-def _array_metadata(name: str, spec: ArraySpec, manifest: dict[str, Any]) -> tuple[dict[str, Any], tuple[str, ...]]:
-    """(attributes, dimension_names) of one array, per the schema in the module doc."""
-    ndim = len(spec.shape)
-    dims: tuple[str, ...] = ("rollout", *(f"axis{i}" for i in range(1, ndim + 1)))
-    attrs: dict[str, Any] = {"affcli_schema": ARRAY_SCHEMA}
-    agents = manifest.get("agents") if isinstance(manifest.get("agents"), dict) else {}
-    tuple_by = manifest.get("tuple_by") if isinstance(manifest.get("tuple_by"), list) else []
-    table = CODE_TABLES.get(name)
-    if table is None and name in tuple_by and isinstance(manifest.get(f"{name}s"), list):
-        table = f"{name}s"  # a scenario's task code, e.g. roll's direction -> manifest["directions"]
-    if table is not None:
-        if ndim == 0:
-            dims = ("rollout",)
-        order = " (the order of its keys)" if table == "agents" else ""
-        attrs.update(
-            description=f"per-rollout {name} code: index into the manifest table {table!r}{order}, "
-            f"root attribute {MANIFEST_ATTR}.{table}",
-            units=f"code into manifest {table}",
-            code_table=table,
-        )
-    elif name == "seed" and ndim == 0:
-        attrs["description"] = "per-rollout RNG seed (derived from the manifest seed and the row index)"
-    elif name == "effect" and ndim == 2:
-        dims = ("rollout", "time", "effect_dim")
-        info = manifest.get("effect") if isinstance(manifest.get("effect"), dict) else {}
-        effect_name = info.get("name") if isinstance(info.get("name"), str) else "effect"
-        attrs["description"] = (
-            f"effect trajectory {effect_name!r}: {spec.shape[0]} samples evenly spread over each rollout "
-            f"(normalised time 0..1), {spec.shape[1]} components"
-        )
-        attrs["effect_name"] = effect_name
-        if isinstance(info.get("units"), str):
-            attrs["units"] = info["units"]
-    elif name == "depth" and ndim == 2:
-        dims = ("rollout", "y", "x")
-        attrs.update(
-            description="depth image of the scene before the action, metres along the camera's optical axis "
-            "(rendered without the robot)",
-            units="m",
-        )
-    elif name.startswith("joints/") and ndim == 2:
-        dims = ("rollout", "time", "joint")
-        agent = name.removeprefix("joints/")
-        dof = spec.shape[1]
-        entry = agents.get(agent) if isinstance(agents.get(agent), dict) else {}
-        names = entry.get("joints")
-        if not (isinstance(names, list) and len(names) == dof and all(isinstance(n, str) for n in names)):
-            # affcli's convention (sim/robots.py): arm joints, then the gripper closure
-            names = [*(f"joint{i}" for i in range(dof - 1)), "gripper_closure"][:dof]
-        # every affcli arm joint is revolute (rad); the closure is a fraction (0 open .. 1 closed)
-        units = ["1" if n == "gripper_closure" else "rad" for n in names]
-        closure = " and the gripper closure (0 open .. 1 commanded fully closed)" if "1" in units else ""
-        attrs.update(
-            description=(
-                f"action trajectory of {agent}: {spec.shape[0]} samples evenly spread over each rollout "
-                f"(normalised time 0..1) of the measured arm joint angles (rad){closure}, one column each "
-                f"(see column_names)"
-            ),
-            units="mixed" if len(set(units)) > 1 else units[0] if units else "rad",
-            column_names=list(names),
-            column_units=units,
-            agent=agent,
-        )
-        if agent in agents:
-            code = list(agents).index(agent)
-            attrs.update(
-                agent_code=code,
-                padding=f"rows whose rollouts/agent != {code} are zero padding (another agent acted)",
-            )
-    else:
-        scenario = manifest.get("scenario")
-        attrs["description"] = f"scenario-specific per-rollout array {name!r} (scenario {scenario!r})"
-    return attrs, dims
 
 
 def _check_writable(path: Path) -> None:
