@@ -168,6 +168,15 @@ def read_image(path: Path) -> np.ndarray:
     return depth.astype(np.float32)
 
 
+def nearest_existing(path: Path) -> Path:
+    """`path` itself if it exists, else its nearest existing ancestor (what a write there would need
+    to be a writable folder)."""
+    found = Path(path).absolute()
+    while not found.exists():
+        found = found.parent
+    return found
+
+
 def output_dir(path: Path, flag: str = "--out", create: bool = True) -> Path:
     """Create (or reuse) an output folder; InputError if it is a file or cannot be written.
     create=False only checks, so that a command can refuse a bad --out before its work starts
@@ -175,9 +184,7 @@ def output_dir(path: Path, flag: str = "--out", create: bool = True) -> Path:
     path = Path(path)
     if path.exists() and not path.is_dir():
         raise InputError(f"{flag} {path} is a file, not a folder")
-    parent = path.absolute()
-    while not parent.exists():
-        parent = parent.parent
+    parent = nearest_existing(path)
     if not parent.is_dir():
         raise InputError(f"{flag} {path}: {parent} is a file, not a folder")
     if not os.access(parent, os.W_OK | os.X_OK):

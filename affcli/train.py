@@ -16,7 +16,7 @@ import signal
 import sys
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -29,7 +29,7 @@ from affcli.data.sources import DataSource, source_tuples
 from affcli.data.tuples import load_rollouts, select_objects
 from affcli.errors import InputError
 from affcli.evaluation.evaluator import Evaluator, ambiguity_thresholds, tuple_latents
-from affcli.evaluation.loading import pick_device
+from affcli.evaluation.loading import pick_device, run_evaluator
 from affcli.io import output_dir
 from affcli.lock import writer_lock
 from affcli.model.baseline import BaselineConfig
@@ -76,8 +76,7 @@ def build_session(record: RunRecord, ckpt: checkpoint.Checkpoint | None = None,
     cache: dict = {}
     sources = [(source_tuples(s, cache), s.weight) for s in record.sources]
     sampler = Sampler(sources, record.channels, record.norm)
-    evaluator = Evaluator({name: source_tuples(src, cache) for name, src in record.eval_sets.items()},
-                          record.channels, record.norm, tcfg.seed)
+    evaluator = run_evaluator(record, cache)
     torch.manual_seed(tcfg.seed)
     model = build_model(record.model_kind, record.channels, record.model, record.baseline, record.knn_size, sampler)
     if record.model_kind == KNN:
@@ -119,9 +118,8 @@ def new_record(dataset: Path, mcfg: ModelConfig, tcfg: TrainConfig, kind: str = 
     eval_sets = {"train": src.with_rows("train")}
     if (~ro.train_mask()).any():
         eval_sets["test"] = src.with_rows("test")
-    tcfg = TrainConfig(**vars(tcfg))
-    if kind != BLENDED:
-        tcfg.latents_every = 0  # no blended latent to dump
+    # a copy (the caller keeps its config); a baseline has no blended latent to dump
+    tcfg = replace(tcfg, latents_every=tcfg.latents_every if kind == BLENDED else 0)
     # through JSON and back: a fresh run uses exactly the float32 statistics a resumed one reads
     norm = Normalizer.from_json(Normalizer.fit(ro, train_rows).to_json())
     return RunRecord(
@@ -323,7 +321,7 @@ def train(run: TrainRun, progress: bool = True, steps_override: int | None = Non
             raise InputError(f"--resume: {out} was trained on {record.dataset.path}, not {run.dataset}; "
                              "give that dataset, or train a new run with another --out")
         if steps_override is not None:
-            record = record.copy(train=TrainConfig(**{**vars(record.train), "steps": steps_override}).validate())
+            record = record.copy(train=replace(record.train, steps=steps_override).validate())
         if record.train.steps <= ckpt.step:
             print(f"affcli: {out} is already at step {ckpt.step} of {record.train.steps}", file=sys.stderr)
             return ckpt.path

@@ -10,7 +10,7 @@ used, whatever its split (a held-out object is the point of a transfer demo).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from affcli import checkpoint
@@ -18,7 +18,7 @@ from affcli.data.sources import DataSource
 from affcli.data.tuples import load_rollouts
 from affcli.errors import ConfigError, InputError
 from affcli.lock import writer_lock
-from affcli.model.config import Channels, TrainConfig
+from affcli.model.config import Channels
 from affcli.run_record import RunRecord
 from affcli.train import build_session, check_run_dir, fit, make_run_dir
 
@@ -69,10 +69,8 @@ def transfer_record(parent: checkpoint.Checkpoint, run: TransferRun) -> RunRecor
     eval_sets = {"train": replay_src.with_rows("train"), "demo": demo_src.with_rows("all")}
     if (~replay_ro.train_mask()).any():
         eval_sets["test"] = replay_src.with_rows("test")
-    train = TrainConfig(**{**vars(rec.train), "steps": int(run.steps),
-                           "checkpoint_every": min(rec.train.checkpoint_every, run.steps)})
-    if run.seed is not None:
-        train.seed = int(run.seed)
+    train = replace(rec.train, steps=int(run.steps), checkpoint_every=min(rec.train.checkpoint_every, run.steps),
+                    seed=rec.train.seed if run.seed is None else int(run.seed))
     return rec.copy(train=train.validate(), sources=sources, eval_sets=eval_sets, step=0, rng=None, ambiguity={},
                     parent={"path": str(parent.path.resolve()), "step": parent.step},
                     demo=demo_src, replay_ratio=run.replay_ratio)

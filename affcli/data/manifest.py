@@ -52,6 +52,11 @@ if TYPE_CHECKING:  # annotations only: the store imports this module
 MANIFEST_ATTR = "affcli"  # root attribute that holds the manifest
 
 
+def code_table_sizes(m: dict[str, Any]) -> dict[str, int]:
+    """Code array -> number of entries of the manifest table its codes index (a code must be below it)."""
+    return {name: len(m.get(table) or ()) for name, table in CODE_TABLES.items()}
+
+
 def is_int(value: Any) -> bool:
     return isinstance(value, int) and not isinstance(value, bool)
 

@@ -48,9 +48,10 @@ import zarr
 from zarr.storage import LocalStore
 
 from affcli import __version__
-from affcli.data.manifest import ARRAY_SCHEMA, MANIFEST_ATTR, TABLE_KEYS, array_metadata, is_int, json_kind, manifest_problems
+from affcli.data.manifest import ARRAY_SCHEMA, MANIFEST_ATTR, TABLE_KEYS, array_metadata, code_table_sizes, is_int, json_kind, manifest_problems
 from affcli.data.stats import compute_stats, stats_problems
-from affcli.errors import InputError, StoreError
+from affcli.errors import InputError, StoreError, error_text
+from affcli.io import nearest_existing
 
 FORMAT = "affcli-dataset"
 FORMAT_VERSION = 1
@@ -226,7 +227,7 @@ class DatasetStore:
             )
             attrs = dict(group.attrs)
         except Exception as err:  # zarr raises several types for "not a group here"
-            raise StoreError(f"{path} is not a Zarr v3 group ({_error_text(err)})") from err
+            raise StoreError(f"{path} is not a Zarr v3 group ({error_text(err)})") from err
 
         manifest = attrs.get(MANIFEST_ATTR)
         if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
@@ -375,7 +376,7 @@ class DatasetStore:
             raise
         except Exception as err:  # zarr / numcodecs: a truncated or overwritten chunk fails to decode
             raise StoreError(
-                f"{self.path}: array {ARRAYS_GROUP}/{name} cannot be read ({_error_text(err)}); the dataset "
+                f"{self.path}: array {ARRAYS_GROUP}/{name} cannot be read ({error_text(err)}); the dataset "
                 f"is damaged, run `affcli dataset validate {self.path}`"
             ) from err
 
@@ -493,13 +494,7 @@ class DatasetStore:
 
     def _content_problems(self) -> list[str]:
         """Values are readable, finite, and codes index their tables."""
-        m = self._manifest
-        tables = {
-            "agent": len(m.get("agents", {})),
-            "action": len(m.get("actions", [])),
-            "object": len(m.get("objects", [])),
-            "outcome": len(m.get("outcomes", [])),
-        }
+        tables = code_table_sizes(self._manifest)
         problems = []
         for name in self.specs:
             try:
@@ -517,7 +512,7 @@ class DatasetStore:
                                 f"{where}: {name} codes span {lo}..{hi}, the manifest table has {tables[name]} entries"
                             )
             except Exception as err:  # a damaged chunk fails to decode
-                problems.append(f"array {ARRAYS_GROUP}/{name} cannot be read: {_error_text(err)}")
+                problems.append(f"array {ARRAYS_GROUP}/{name} cannot be read: {error_text(err)}")
         return problems
 
     # ------------------------------------------------------------------ internals
@@ -530,7 +525,7 @@ class DatasetStore:
                 array = None
             except Exception as err:  # e.g. its zarr.json is not valid array metadata
                 raise StoreError(
-                    f"{self.path}: array {ARRAYS_GROUP}/{name} has unreadable metadata ({_error_text(err)})"
+                    f"{self.path}: array {ARRAYS_GROUP}/{name} has unreadable metadata ({error_text(err)})"
                 ) from err
             if not isinstance(array, zarr.Array):
                 raise StoreError(f"{self.path}: array {ARRAYS_GROUP}/{name} is missing")
@@ -658,14 +653,6 @@ def _read_manifest_or_none(path: Path) -> dict[str, Any] | None:
     return manifest
 
 
-def _error_text(err: BaseException, limit: int = 200) -> str:
-    """``Type: message`` on one line (zarr and numcodecs messages may span lines), at most ~limit chars."""
-    text = " ".join(str(err).split())
-    if len(text) > limit:
-        text = text[: limit - 3] + "..."
-    return f"{type(err).__name__}: {text}" if text else type(err).__name__
-
-
 def _check_root_json(path: Path) -> None:
     """StoreError if the root zarr.json exists but is not a JSON object (zarr would fail obscurely)."""
     meta = path / "zarr.json"
@@ -674,7 +661,7 @@ def _check_root_json(path: Path) -> None:
     try:
         root = json.loads(meta.read_bytes())
     except (OSError, ValueError) as err:
-        raise StoreError(f"{path} is not a Zarr v3 group (zarr.json is not readable JSON: {_error_text(err)})") from err
+        raise StoreError(f"{path} is not a Zarr v3 group (zarr.json is not readable JSON: {error_text(err)})") from err
     if not isinstance(root, dict):
         raise StoreError(
             f"{path} is not a Zarr v3 group (zarr.json holds a JSON {json_kind(root)}, not an object)"
@@ -683,9 +670,7 @@ def _check_root_json(path: Path) -> None:
 
 def _check_writable(path: Path) -> None:
     """Fail before writing anything if path (or its nearest existing ancestor) is not writable."""
-    parent = path.absolute().parent
-    while not parent.exists():
-        parent = parent.parent
+    parent = nearest_existing(path.absolute().parent)
     if not parent.is_dir():
         raise StoreError(f"cannot create {path}: {parent} is not a directory")
     # The parent must take new entries (create, overwrite); an existing store must take new chunks.

@@ -13,7 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from affcli.errors import InputError, StoreError
+from affcli.data.manifest import code_table_sizes
+from affcli.errors import InputError, StoreError, error_text
 
 ROW_KEYS = ("agent", "action", "object", "outcome")  # int row arrays a tuple key may use
 
@@ -68,7 +69,7 @@ def load_rollouts(path: str | Path) -> Rollouts:
         raise
     except Exception as err:  # anything else zarr may raise for a damaged store
         raise StoreError(
-            f"{store.path}: cannot read its arrays ({type(err).__name__}: {' '.join(str(err).split())}); "
+            f"{store.path}: cannot read its arrays ({error_text(err)}); "
             f"run `affcli dataset validate {store.path}`"
         ) from None
     validate = f"run `affcli dataset validate {store.path}`"
@@ -77,9 +78,7 @@ def load_rollouts(path: str | Path) -> Rollouts:
             raise StoreError(f"{store.path}: array {name} holds NaN or inf values; {validate}")
     if arrays["depth"].size and arrays["depth"].min() < 0:
         raise StoreError(f"{store.path}: array depth holds negative values (metres from the camera); {validate}")
-    sizes = {"agent": len(agents), "action": len(manifest["actions"]),
-             "object": len(manifest["objects"]), "outcome": len(manifest["outcomes"])}
-    for name, size in sizes.items():
+    for name, size in code_table_sizes(manifest).items():
         codes = arrays[name]
         if codes.size and (codes.min() < 0 or codes.max() >= size):
             raise StoreError(

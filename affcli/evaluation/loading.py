@@ -37,13 +37,19 @@ def pick_device(tcfg: TrainConfig) -> torch.device:
     return device
 
 
+def run_evaluator(record: RunRecord, cache: dict, strict: bool = True) -> Evaluator:
+    """The evaluator of a run's own evaluation sets, seeded like the run (training logs and
+    `affcli eval` see the same draws). strict: refuse a store whose manifest changed (training);
+    otherwise only report it (evaluation). `cache` (path -> Rollouts) shares loaded stores."""
+    return Evaluator({name: source_tuples(src, cache, strict) for name, src in record.eval_sets.items()},
+                     record.channels, record.norm, record.train.seed)
+
+
 def load_for_eval(path: Path) -> EvalSession:
     ck = checkpoint.load(path)
     rec = ck.record
     device = pick_device(rec.train)
-    cache: dict = {}
-    evaluator = Evaluator({name: source_tuples(src, cache, strict=False) for name, src in rec.eval_sets.items()},
-                          rec.channels, rec.norm, rec.train.seed)
+    evaluator = run_evaluator(rec, {}, strict=False)
     torch.manual_seed(rec.train.seed)  # as training does before building the model
     model = build_model(rec.model_kind, rec.channels, rec.model, rec.baseline, rec.knn_size)
     checkpoint.load_weights(model, ck)

@@ -24,12 +24,6 @@ def rolled_threshold() -> float:
     return float(load_config("roll")["motion"]["rolled_threshold"])
 
 
-def __getattr__(name: str):
-    if name == "ROLLED":  # read on first use: the TOML is not parsed at import
-        return rolled_threshold()
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
 @dataclass
 class Result:
     """The imitation of one demo (or of one given effect): what was generated and what happened."""
