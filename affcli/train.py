@@ -165,13 +165,15 @@ def fit(s: Session, run_dir: Path, progress: bool = True) -> Path:
             if tcfg.latents_every and s.model.has_latent and (s.step % tcfg.latents_every == 0 or done):
                 _save_latents(s, run_dir)
             # a checkpoint every checkpoint_every steps, at the end, after checkpoint_seconds of wall
-            # clock since the last one, and on Ctrl-C (after the step in flight, so that it is whole)
-            if (s.step % tcfg.checkpoint_every == 0 or done or interrupt.hit
+            # clock since the last one, and on Ctrl-C (after the step in flight, so that it is whole).
+            # The flag is read once: a Ctrl-C between two reads would stop without the checkpoint.
+            stop = interrupt.hit
+            if (s.step % tcfg.checkpoint_every == 0 or done or stop
                     or time.monotonic() - saved_at >= tcfg.checkpoint_seconds):
                 last = save_session(s, run_dir)
                 saved_at = time.monotonic()
             bar.update(task, completed=s.step, loss=f"{loss.item():.3f}")
-            if interrupt.hit:
+            if stop:
                 metrics.close()
                 print(f"affcli: saved {last} (step {s.step})", file=sys.stderr)
                 raise KeyboardInterrupt

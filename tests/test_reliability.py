@@ -155,6 +155,42 @@ def test_ctrl_c_during_train_checkpoints_and_resumes(small_insert, tiny, tmp_pat
     assert (run / "latest").read_text().strip() == f"ckpt-{step + 5:08d}"
 
 
+def test_ctrl_c_between_the_checkpoint_test_and_the_stop_still_checkpoints(small_insert, tiny, tmp_path, monkeypatch):
+    """Ctrl-C landing just after a step's checkpoint decision (during the progress update) must not
+    stop that step without a checkpoint: the SIGINT is raised there deterministically."""
+    from affcli import train as train_mod
+    from affcli.model.config import load_config_file
+
+    real = train_mod._progress
+
+    class SigintOnUpdate:
+        def __init__(self, bar):
+            self.bar, self.sent = bar, False
+
+        def __enter__(self):
+            self.bar.__enter__()
+            return self
+
+        def __exit__(self, *exc):
+            return self.bar.__exit__(*exc)
+
+        def add_task(self, *a, **k):
+            return self.bar.add_task(*a, **k)
+
+        def update(self, task, **fields):
+            self.bar.update(task, **fields)
+            if "completed" in fields and fields["completed"] >= 3 and not self.sent:
+                self.sent = True
+                os.kill(os.getpid(), signal.SIGINT)  # handled right here, before the loop tests the flag again
+
+    monkeypatch.setattr(train_mod, "_progress", lambda *a: SigintOnUpdate(real(*a)))
+    mcfg, tcfg = load_config_file(tiny)
+    run = tmp_path / "run"
+    with pytest.raises(KeyboardInterrupt):
+        train_mod.train(train_mod.TrainRun(small_insert, run, mcfg, tcfg), progress=False, steps_override=None)
+    assert (run / "latest").read_text().strip() == "ckpt-00000004"  # the step after the one interrupted
+
+
 def test_wall_clock_checkpoints(small_insert, tiny, tmp_path):
     cfg = tmp_path / "clock.toml"
     cfg.write_text(TINY + "checkpoint_seconds = 0.001\n")
