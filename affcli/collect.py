@@ -19,7 +19,7 @@ import numpy as np
 from affcli.errors import ConfigError, InputError
 from affcli.lock import writer_lock
 from affcli.sim import scenarios
-from affcli.sim.scenarios.common import agent_table, check_common, item_seed, resample
+from affcli.sim.scenarios.common import ACTION_CHANNELS, action_channel, agent_table, check_common, item_seed, resample
 
 COMMIT_EVERY = 8  # rollouts per commit: a crash redoes at most this many
 
@@ -88,6 +88,8 @@ def layout(name: str, cfg: dict, seed: int):
         "effect": dict(mod.EFFECT),
         "T": T,
         "image_size": [H, W],
+        # joints/<agent> holds this recording of the action; the other one is kept as <other>/<agent>
+        "action_channel": action_channel(cfg),
         "seed": seed,
         "pybullet_version": str(p.getAPIVersion()),
         # which rollouts form one affordance tuple (docs/architecture.md, "Vocabulary"): rollouts that agree on these keys
@@ -105,7 +107,7 @@ def layout(name: str, cfg: dict, seed: int):
         "seed": ArraySpec((), "int64"),
         "effect": ArraySpec((T, mod.EFFECT["dim"]), "float32"),
         "depth": ArraySpec((H, W), "float32"),
-        **{f"joints/{a}": ArraySpec((T, agents[a]["dof"]), "float32") for a in agents},
+        **{f"{name}/{a}": ArraySpec((T, agents[a]["dof"]), "float32") for name in ("joints", other_channel(cfg)) for a in agents},
         **{k: ArraySpec(tuple(shape), "float32") for k, shape in getattr(mod, "EXTRAS", {}).items()},
     }
     return manifest, arrays, items
@@ -147,12 +149,19 @@ def _worker_run(job: tuple[int, dict, int]) -> dict[str, np.ndarray]:
         "effect": resample(ro.effect, T)[None].astype(np.float32),
         "depth": ro.depth[None].astype(np.float32),
     }
-    action = resample(ro.action, T)  # (T, dof) of the acting agent; the other agents' rows stay zero
-    for a in names:
-        row[f"joints/{a}"] = (action if a == item["agent"] else np.zeros((T, _dof(a))))[None].astype(np.float32)
+    recorded = {"commanded": ro.action, "measured": ro.measured}
+    for name, channel in (("joints", action_channel(cfg)), (other_channel(cfg), other_channel(cfg))):
+        action = resample(recorded[channel], T)  # (T, dof) of the acting agent; the other agents' rows stay zero
+        for a in names:
+            row[f"{name}/{a}"] = (action if a == item["agent"] else np.zeros((T, _dof(a))))[None].astype(np.float32)
     for k, v in ro.extras.items():
         row[k] = np.asarray(v, np.float32)[None]
     return row
+
+
+def other_channel(cfg: dict) -> str:
+    """The recording of the action that joints/<agent> does not hold (kept beside it under this name)."""
+    return next(c for c in ACTION_CHANNELS if c != action_channel(cfg))
 
 
 @functools.cache
@@ -173,6 +182,7 @@ def collect(cc: CollectConfig, progress: bool = True):
 
     cfg = scenario_config(cc)
     manifest, arrays, items = layout(cc.scenario, cfg, cc.seed)
+    _preflight(cc.scenario, cfg)  # what can refuse the collection does so before the store is touched
     # demonstrations (move --demos) default to their own store, never over the robot rollouts
     out = Path(cc.out) if cc.out is not None else default_out(cc.scenario + ("-demos" if cfg.get("demos") else ""))
     with writer_lock(out, "the collection"):  # one writer per store (affcli/lock.py)
@@ -185,6 +195,20 @@ def collect(cc: CollectConfig, progress: bool = True):
         if not store.complete:
             store.finalize()
     return store
+
+
+def _preflight(name: str, cfg: dict) -> None:
+    """A scenario's checks that need the simulator (e.g. move: whether its calibrated strikes reach
+    every target), run here in a world of their own: a refusal (ConfigError) then leaves no store
+    behind and never replaces one (--overwrite). Scenarios without `preflight` need none."""
+    from affcli.sim.control import AgentFactory
+    from affcli.sim.world import World
+
+    mod = scenarios.module(name)
+    if not hasattr(mod, "preflight"):
+        return
+    with World() as world:
+        mod.preflight(world, cfg, AgentFactory(world).load)
 
 
 def _run_jobs(store, name, cfg, jobs, workers, progress, start, total) -> None:

@@ -52,7 +52,7 @@ def test_all_executes_and_writes_the_table(move_run, tmp_path):
 
 
 def test_recorded_action_replays_to_its_effect(move_run):
-    """The execution path itself: a stored robot rollout's joints (T = 100, measured), played with
+    """The execution path itself: a stored robot rollout's joints (T = 100, commanded), played with
     the duration read from them, bring the object where the recording says it went."""
     from affcli import imitation as im
     from affcli.sim.control import AgentFactory

@@ -11,14 +11,15 @@ pytestmark = pytest.mark.heavy  # real collections / training runs: not in the f
 
 
 def quick_config(root):
-    """The shipped move config with a coarser strike/flick calibration (3 headings, 5 values instead
-    of 5 x 6-7): the same physics, a third of the calibration time."""
+    """The shipped move config with a coarser strike/flick calibration (3 headings and 5 strokes / 7
+    speeds instead of 5 x 7 / 10): the same physics, under half the calibration time."""
     from affcli.sim.scenarios import _DIR
 
     text = (_DIR / "move.toml").read_text()
     for old, new in (("calibration_headings = 5", "calibration_headings = 3"),
-                     ("calibration_strokes = [0.19, 0.24, 0.30, 0.38, 0.48, 0.60]", "calibration_strokes = [0.19, 0.24, 0.30, 0.40, 0.60]"),
-                     ("calibration_speeds = [0.10, 0.15, 0.20, 0.25, 0.30, 0.38, 0.46]", "calibration_speeds = [0.10, 0.18, 0.26, 0.34, 0.46]")):
+                     ("calibration_strokes = [0.13, 0.16, 0.20, 0.25, 0.30, 0.36, 0.42]", "calibration_strokes = [0.13, 0.18, 0.25, 0.33, 0.42]"),
+                     ("calibration_speeds = [0.08, 0.12, 0.16, 0.21, 0.27, 0.34, 0.42, 0.52, 0.64, 0.78]",
+                      "calibration_speeds = [0.08, 0.14, 0.22, 0.33, 0.48, 0.64, 0.78]")):
         assert old in text, old
         text = text.replace(old, new)
     path = root / "move-quick.toml"
@@ -50,10 +51,12 @@ def test_robot_reaches_targets(small_move):
     assert set(kinds) == {"push", "strike"}
     assert np.all(np.array([m["actions"][c] for c in s.read("action")]) == kinds)  # the action follows the object
     err = s.read("final_error")[:, 0]
-    # measured on this collection: at most 1.4 cm (push) and 1.8 cm (strike); on the default 200
-    # rollouts at most 3.0 cm. 4 cm leaves room for physics-engine changes, "a few cm" in the issue
+    # measured on this collection: at most 0.3 cm (push) and 1.0 cm (strike); on the default 200
+    # rollouts at most 0.6 and 1.3 cm. Every one is `reached` (3 cm, the scenario's tolerance):
+    # tests/test_move_ranges.py checks the whole documented reach
     for kind in ("push", "strike"):
-        assert err[kinds == kind].max() < 0.04, f"{kind}: final errors {np.round(err[kinds == kind], 3)}"
+        assert err[kinds == kind].max() < 0.03, f"{kind}: final errors {np.round(err[kinds == kind], 3)}"
+    assert np.all(s.read("outcome") == m["outcomes"].index("reached"))
     # the effect ends where the error was measured: start + final displacement vs the target
     final = s.read("object_pose")[:, :2] + s.read("effect")[:, -1, :2]
     np.testing.assert_allclose(np.linalg.norm(final - s.read("target")[:, :2], axis=1), err, atol=2e-3)

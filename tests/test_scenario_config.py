@@ -94,7 +94,11 @@ BAD = [
     ("grasp", ("objects", 0, "size"), [0.03, 0.03], "[[objects]] 'cuboid_30' size must have exactly 3 entries"),
     ("grasp", ("objects", 0, "size"), [0.03, -0.03, 0.08], "[[objects]] 'cuboid_30' size[1] must be > 0"),
     ("grasp", ("objects", 0, "size"), [0.03, 0.03, 0.7], "not beyond the camera's near plane"),  # taller than the camera's eye
-    ("grasp", ("objects", 0, "radius"), 0.03, "unknown key 'radius' in [[objects]] 'cuboid_30'"),
+    ("grasp", ("objects", 0, "radius"), 0.03, "[[objects]] 'cuboid_30' has 'radius', which a box does not have"),
+    ("grasp", ("objects", 0, "shape"), "sphere", "[[objects]] 'cuboid_30' shape must be one of box, cylinder, cross, got 'sphere'"),
+    ("grasp", ("motion", "guard_force"), 0.0, "[motion] guard_force must be > 0"),
+    ("grasp", ("objects", 10, "lying"), True, "unknown key 'lying' in [[objects]] 'cylinder_35'"),  # upright cylinders only
+    ("grasp", ("objects", 12, "thickness"), 0.05, "thickness (0.05) must be smaller than its footprint"),
     ("roll", ("objects", 0, "radius"), 0.03, "has 'radius', which a box does not have"),
     ("grasp", ("objects", 0, "graspable"), ["ur11"], "graspable[0] is an unknown agent 'ur11'"),
     ("grasp", ("objects", 1, "name"), "cuboid_30", "names must be unique; 'cuboid_30' appears more than once"),
@@ -114,7 +118,16 @@ BAD = [
     ("roll", ("motion", "wait"), DELETE, "lacks [motion] wait"),
     ("roll", ("motion", "push"), -0.5, "[motion] push must be > 0"),
     ("roll", ("motion", "approach_height"), -0.16, "[motion] approach_height must be > 0"),
-    ("roll", ("motion", "approach_height"), 0.03, "height (0.045) must be below [motion] approach_height"),  # descends upwards
+    ("roll", ("motion", "approach_height"), 0.03, "[actions.push] lowest push height ([motion] clearance - lowest = 0.038) "
+                                                  "must be below [motion] approach_height"),  # descends upwards
+    ("roll", ("motion", "approach_height"), 0.065, "[[objects]] 'cuboid' is too tall for [actions.push_palm]: its push height (0.065)"),
+    ("roll", ("motion", "clearance"), -0.01, "[motion] clearance must be >= 0"),
+    ("roll", ("motion", "clearance"), DELETE, "lacks [motion] clearance"),
+    ("roll", ("actions", "push", "height"), 0.045, "unknown key 'height' in [actions.push]"),  # the old fixed push height
+    ("roll", ("actions", "push", "contact"), DELETE, "lacks [actions.push] contact"),
+    ("roll", ("actions", "push", "contact"), "0", "[actions.push] contact must be a number"),
+    ("roll", ("actions", "push", "tilt_deg"), 60.0, "[actions.push] tilt_deg must be <= 45"),
+    ("roll", ("actions", "push_palm", "max_right"), -0.01, "[actions.push_palm] max_right must be >= 0"),
     ("roll", ("actions", "kick"), {"agent": "kuka"}, "unknown table [actions.kick]"),
     ("roll", ("actions", "push", "pose"), "side", "[actions.push] pose is an unknown hand pose 'side'"),
     ("roll", ("actions", "push", "closure"), 1.5, "[actions.push] closure must be <= 1"),
@@ -146,7 +159,12 @@ BAD = [
     ("move", ("motion", "calibration_strokes"), [0.19], "calibration_strokes must have at least 2 entries"),
     ("move", ("motion", "calibration_strokes"), [0.3, 0.2], "calibration_strokes must be strictly increasing"),
     ("move", ("motion", "push_speed"), -0.12, "[motion] push_speed must be > 0"),
-    ("move", ("motion", "strike_gap"), 0.1, "strike_gap (0.1) must be shorter than stroke"),
+    ("move", ("motion", "strike_gap"), 0.1, "strike_gap (0.1) must be shorter than the shortest stroke (0.0205 m"),
+    ("move", ("motion", "strike_accel"), 0.0, "[motion] strike_accel must be > 0"),
+    ("move", ("motion", "stroke"), 0.08, "unknown key 'stroke' in [motion]"),
+    ("move", ("targets", "distance"), [0.1, 0.31], "[targets] distance [0.1, 0.31] reaches beyond the documented reach of a push"),
+    ("move", ("targets", "heading_deg"), [-45.0, 45.0], "[targets] heading_deg [-45.0, 45.0] reaches beyond the documented sector"),
+    ("move", ("objects", 0, "friction"), 0.6, "[[objects]] 'cube' friction (0.6) is too low for the [targets] heading_deg"),
     ("move", ("hand", "height"), 0.2, "[hand] height (0.2) must be below [motion] approach_height"),  # descends upwards
     ("move", ("hand", "heigth"), 0.03, "unknown key 'heigth' in [hand]"),
     ("move", ("experimenter", "kp"), -400.0, "[experimenter] kp must be > 0"),

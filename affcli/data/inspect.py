@@ -122,13 +122,20 @@ def show_rollout(store: DatasetStore, index: int, out_png: str | Path) -> Path:
         else:
             joints = _as_trajectory(store.read(name, row)[0])  # (T, dof)
             joint_names = m["agents"][names["agent"]].get("joints", [])
+            channel = m.get("action_channel", "measured")
+            # the other recording of the same action, dashed in the same colours (stores since action_channel)
+            other = next((f"{c}/{names['agent']}" for c in ("commanded", "measured") if c != channel
+                          and f"{c}/{names['agent']}" in specs), None)
+            beside = _as_trajectory(store.read(other, row)[0]) if other else None
             t = np.linspace(0.0, 1.0, len(joints))
             for k in range(joints.shape[1]):
                 label = joint_names[k] if k < len(joint_names) else f"joint {k}"
-                ax.plot(t, joints[:, k], label=label)
+                (line,) = ax.plot(t, joints[:, k], label=label)
+                if beside is not None:
+                    ax.plot(t, beside[:, k], "--", color=line.get_color(), linewidth=1)
             ax.set_xlabel("normalised time t")
             ax.set_ylabel("joint angle [rad]")
-            ax.set_title(f"{names['agent']} joints")
+            ax.set_title(f"{names['agent']} joints ({channel}" + (f"; dashed: {other.split('/')[0]})" if other else ")"))
             ax.legend(fontsize="x-small")
     fig.suptitle(
         f"rollout {index}: {names['agent']} · {names['object']} · {names['action']} → {names['outcome']}"

@@ -9,6 +9,7 @@ the first always ``"rollout"``::
     effect                                 ("rollout", "time", "effect_dim")
     depth                                  ("rollout", "y", "x")
     joints/<agent>                         ("rollout", "time", "joint")
+    commanded/<agent>, measured/<agent>    the same (the recording of the action joints/ does not hold)
     anything else (scenario extras)        ("rollout", "axis1", "axis2", ...)
 
 and these attributes (schema ``affcli_schema`` = 1; keys not listed are absent)::
@@ -42,6 +43,7 @@ from typing import TYPE_CHECKING, Any
 # Version of the per-array attribute schema (module doc); absent on stores written before it.
 ARRAY_SCHEMA = 1
 # Row arrays whose values are codes into a manifest table.
+ACTION_ARRAYS = ("joints", "commanded", "measured")  # joints/ = the manifest action_channel
 CODE_TABLES = {"agent": "agents", "action": "actions", "object": "objects", "outcome": "outcomes"}
 # Manifest tables that open() requires (the code arrays index them).
 TABLE_KEYS = ("agents", "objects", "actions", "outcomes")
@@ -170,9 +172,13 @@ def array_metadata(name: str, spec: ArraySpec, manifest: dict[str, Any]) -> tupl
             "(rendered without the robot)",
             units="m",
         )
-    elif name.startswith("joints/") and ndim == 2:
+    elif name.split("/")[0] in ACTION_ARRAYS and name.count("/") == 1 and ndim == 2:
         dims = ("rollout", "time", "joint")
-        agent = name.removeprefix("joints/")
+        group, agent = name.split("/")
+        # joints/ holds the manifest's action_channel (stores before it: measured); the other is named by itself
+        recording = manifest.get("action_channel", "measured") if group == "joints" else group
+        what = ("commanded joint targets (rad) given to the arm's position controller" if recording == "commanded"
+                else "measured arm joint angles (rad)")
         dof = spec.shape[1]
         entry = agents.get(agent) if isinstance(agents.get(agent), dict) else {}
         names = entry.get("joints")
@@ -181,11 +187,12 @@ def array_metadata(name: str, spec: ArraySpec, manifest: dict[str, Any]) -> tupl
             names = [*(f"joint{i}" for i in range(dof - 1)), "gripper_closure"][:dof]
         # every affcli arm joint is revolute (rad); the closure is a fraction (0 open .. 1 closed)
         units = ["1" if n == "gripper_closure" else "rad" for n in names]
-        closure = " and the gripper closure (0 open .. 1 commanded fully closed)" if "1" in units else ""
+        closure = ((" and the closure command" if recording == "commanded" else " and the measured gripper closure")
+                   + " (0 open .. 1 commanded fully closed)") if "1" in units else ""
         attrs.update(
             description=(
                 f"action trajectory of {agent}: {spec.shape[0]} samples evenly spread over each rollout "
-                f"(normalised time 0..1) of the measured arm joint angles (rad){closure}, one column each "
+                f"(normalised time 0..1) of the {what}{closure}, one column each "
                 f"(see column_names)"
             ),
             units="mixed" if len(set(units)) > 1 else units[0] if units else "rad",

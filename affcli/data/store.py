@@ -10,6 +10,7 @@ Layout on disk (a LocalStore directory, e.g. ``datasets/grasp.zarr``)::
     rollouts/effect           (N, T, d_effect)
     rollouts/depth            (N, H, W)        float32 metres
     rollouts/joints/<agent>   (N, T, dof)      rows of the other agents are zeros ("padded")
+    rollouts/commanded/<agent> or measured/<agent>   (N, T, dof)   the recording joints/ does not hold
     ...                       whatever a scenario adds, one row per rollout
 
 Every array is pre-sized to ``n_rows`` at create and chunked along rows only (whole rows per chunk).

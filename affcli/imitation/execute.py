@@ -69,16 +69,19 @@ class Execution:
     poses: list  # per tick (position, quaternion) of the object, when traced
 
 
-def run_execution(world, agents, demo: Demo, action: np.ndarray, duration: float, trace: bool = False) -> Execution:
+def run_execution(world, agents, demo: Demo, action: np.ndarray, duration: float, trace: bool = False,
+                  measured: bool = False) -> Execution:
     """Rebuild the demo's start state and play `action` ((T, 8), within the joint limits) over
     `duration` s on the simulated xArm 7 with position control (real physics), measured by the same
-    `recorded_rollout` as a collected move rollout. `agents`: an AgentFactory of `world`."""
+    `recorded_rollout` as a collected move rollout. `agents`: an AgentFactory of `world`. `measured`:
+    the action is a measured recording, not the controller's targets (Agent.replay)."""
     from affcli.sim.scenarios.move import start_state
     from affcli.sim.scenarios.pushing import recorded_rollout
 
     body, start = start_state(world, {"name": demo.object, **demo.params}, demo.pose)
     hooks = [PoseTrace(world.p, world.cid, body)] if trace else []
-    rec, executed = recorded_rollout(agents.load, AGENT, body, start, lambda agent: agent.replay(action, duration), hooks)
+    rec, _, executed = recorded_rollout(agents.load, AGENT, body, start,
+                                        lambda agent: agent.replay(action, duration, measured), hooks)
     agents.release()
     travel = rec.travel_after_contact() if rec.last_contact is not None else 0.0
     return Execution(start, rec.position(), travel, executed, hooks[0].poses if trace else [])
@@ -121,7 +124,7 @@ def execute_all(chosen: list[Demo | None], gens: list[Generated], *, execute: bo
 
                     world = World()
                     agents = AgentFactory(world)
-                executions[k] = run_execution(world, agents, demo, g.action, g.duration, trace=trace)
+                executions[k] = run_execution(world, agents, demo, g.action, g.duration, trace=trace, measured=g.measured)
                 score(r, demo, executions[k], threshold)
             results.append(r)
             if progress is not None:

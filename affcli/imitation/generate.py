@@ -60,6 +60,7 @@ class Generated:
     mean_std_norm: float
     threshold: float | None
     ambiguous: bool
+    measured: bool = False  # the model learnt measured joints (Agent.replay then leads them by the control lag)
 
 
 # -- the model --------------------------------------------------------------------------------------
@@ -185,5 +186,6 @@ def generate(predictor, givens: list[dict], cfg: dict, limits=None) -> list[Gene
         mean = np.asarray(r.mean, dtype=float)
         action, clip = clip_to_limits(mean, lower, upper, names)
         out.append(Generated(mean, np.asarray(r.std, dtype=float), action, clip, playback_duration(action, cfg),
-                             r.mean_std, r.mean_std_norm, r.threshold, r.ambiguous))
+                             r.mean_std, r.mean_std_norm, r.threshold, r.ambiguous,
+                             predictor.channels.action_channel == "measured"))
     return out

@@ -22,6 +22,9 @@ class Channels:
     agents: tuple[tuple[str, int], ...]  # ((agent name, dof), ...) in the manifest's order
     T: int  # time points per trajectory in the dataset (uniform on t in [0, 1])
     effect_units: str = ""
+    # which recording of the action the joint channels are: "commanded" (the controller's targets, the
+    # paper's action) or "measured" (stores collected before the choice existed hold measured joints)
+    action_channel: str = "measured"
 
     @property
     def names(self) -> list[str]:
@@ -37,16 +40,17 @@ class Channels:
     def from_manifest(cls, m: dict) -> Channels:
         return cls(tuple(m["image_size"]), int(m["effect"]["dim"]),
                    tuple((a, int(e["dof"])) for a, e in m["agents"].items()), int(m["T"]),
-                   m["effect"].get("units", ""))
+                   m["effect"].get("units", ""), m.get("action_channel", "measured"))
 
     def to_json(self) -> dict:
         return {"image_size": list(self.image_size), "effect_dim": self.effect_dim,
-                "agents": [list(a) for a in self.agents], "T": self.T, "effect_units": self.effect_units}
+                "agents": [list(a) for a in self.agents], "T": self.T, "effect_units": self.effect_units,
+                "action_channel": self.action_channel}
 
     @classmethod
     def from_json(cls, obj: dict) -> Channels:
         return cls(tuple(obj["image_size"]), int(obj["effect_dim"]), tuple((a, int(d)) for a, d in obj["agents"]),
-                   int(obj["T"]), obj.get("effect_units", ""))
+                   int(obj["T"]), obj.get("effect_units", ""), obj.get("action_channel", "measured"))
 
 
 @dataclass

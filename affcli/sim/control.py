@@ -22,6 +22,11 @@ from affcli.sim.world import World
 # PyBullet's default position gain for POSITION_CONTROL (Agent._command leaves it): the joint velocity
 # becomes POSITION_GAIN * (target - q) / dt, a first-order lag with time constant dt / POSITION_GAIN
 POSITION_GAIN = 0.1
+# self-locking (worm-driven) fingers: pushed open by more than BACKDRIVE_TOL (rad or m) past the angle
+# reached, a finger is held there with HOLD_FACTOR x the motor's force (the gear's holding torque);
+# driving it closed never uses more than the motor's force, which is what bounds the grip
+BACKDRIVE_TOL = 2e-3
+HOLD_FACTOR = 10.0
 
 
 @dataclass
@@ -148,10 +153,22 @@ class Agent:
         self.ik = ik or IKSolver(spec, self.urdf, spec.base_xyz, base_quat)
         self._owns_ik = ik is None
         self.closure_cmd = 0.0
-        self.grip_lock = np.full(len(self.grip_idx), np.nan)  # stalled self-locking finger angles
-        self.q_cmd = np.array(spec.home, dtype=float)
+        self.grip_lock = np.full(len(self.grip_idx), np.nan)  # self-locking fingers: most closed angle reached
+        self._closing_sign = np.sign(self.grip_closed - self.grip_open)  # +1 where closing raises the angle
+        self._grip_force = spec.gripper.forces()
+        # the plan (what the rollout's script asks for: the recorded "commanded" action) and the
+        # controller's target (the plan shifted by `offset`, which a guarded move that stopped sets to
+        # where the arm was held: the rest of the plan then runs from there, as an arm's controller
+        # keeps a blocked motion's remaining path relative to where it stopped)
+        self.q_plan = np.array(spec.home, dtype=float)
+        self.q_cmd = self.q_plan.copy()
+        self.offset = np.zeros(len(self.arm_idx))
         self.reset_pose(spec.home, 0.0)
-        self.recording: list[np.ndarray] = []  # one action sample (dof,) per control tick
+        # one action sample (dof,) per control tick, twice: what the controller was told (joint
+        # targets + closure command: the paper's action, the same whatever the object does) and what
+        # the arm did (measured joints + closure: sags under load, stops on an object)
+        self.commanded: list[np.ndarray] = []
+        self.recording: list[np.ndarray] = []  # measured
         self.tick_hooks: list = []  # callables run after every control tick (effect recorders)
         self.substep_hooks: list = []  # callables run after every physics step (sensor filters)
 
@@ -169,7 +186,9 @@ class Agent:
         g = self.grip_open + closure * (self.grip_closed - self.grip_open)
         for i, v in zip(self.grip_idx, g):
             p.resetJointState(self.body, i, float(v), physicsClientId=cid)
-        self.q_cmd = np.asarray(q_arm, dtype=float)
+        self.q_plan = np.asarray(q_arm, dtype=float)
+        self.q_cmd = self.q_plan.copy()
+        self.offset = np.zeros(len(self.arm_idx))
         self.closure_cmd = closure
         self._hold_others()
         self._command()
@@ -191,27 +210,35 @@ class Agent:
             physicsClientId=cid,
         )
         g = self.grip_open + self.closure_cmd * (self.grip_closed - self.grip_open)
+        force = np.array(self._grip_force)
         locked = ~np.isnan(self.grip_lock)
-        g = np.where(locked, self.grip_lock, g)
-        force = np.where(locked, 10.0 * self.spec.gripper.force, self.spec.gripper.force)
+        if locked.any():
+            # a worm-driven finger pushed open past the angle it had reached is held there (the gear
+            # does not back-drive); otherwise it keeps closing with no more than the motor's force
+            back = locked & ((self.grip_lock - self._finger_q()) * self._closing_sign > BACKDRIVE_TOL)
+            g = np.where(back, self.grip_lock, g)
+            force = np.where(back, HOLD_FACTOR * force, force)
         p.setJointMotorControlArray(
             self.body, self.grip_idx, p.POSITION_CONTROL, targetPositions=list(g), forces=list(force),
             physicsClientId=cid,
         )
 
+    def _finger_q(self) -> np.ndarray:
+        st = self.p.getJointStates(self.body, self.grip_idx, physicsClientId=self.world.cid)
+        return np.array([s[0] for s in st])
+
     def _update_locks(self, closing: bool) -> None:
-        """Self-locking fingers: a joint that stalls short of its closing target keeps its angle."""
+        """Self-locking fingers: while closing, each driven joint's lock is the most closed angle it
+        has reached (a ratchet; _command holds a finger there against the object pushing back).
+        Opening releases the locks."""
         if not self.spec.gripper.self_locking:
             return
         if not closing:
             self.grip_lock[:] = np.nan
             return
-        st = self.p.getJointStates(self.body, self.grip_idx, physicsClientId=self.world.cid)
-        q = np.array([s[0] for s in st])
-        v = np.array([s[1] for s in st])
-        target = self.grip_open + self.closure_cmd * (self.grip_closed - self.grip_open)
-        stalled = (np.abs(v) < 0.02) & (np.abs(target - q) > 0.05) & np.isnan(self.grip_lock)
-        self.grip_lock[stalled] = q[stalled]
+        q = self._finger_q()
+        ahead = np.isnan(self.grip_lock) | ((q - self.grip_lock) * self._closing_sign > 0)
+        self.grip_lock = np.where(ahead, q, self.grip_lock)
 
     def arm_q(self) -> np.ndarray:
         st = self.p.getJointStates(self.body, self.arm_idx, physicsClientId=self.world.cid)
@@ -227,6 +254,17 @@ class Agent:
     def action_sample(self) -> np.ndarray:
         return np.append(self.arm_q(), self.closure())
 
+    def command_sample(self) -> np.ndarray:
+        return np.append(self.q_plan, self.closure_cmd)
+
+    def recorded_actions(self) -> tuple[np.ndarray, np.ndarray]:
+        """(commanded, measured), each (n, dof): the two recordings of this rollout's action."""
+        return np.array(self.commanded), np.array(self.recording)
+
+    def clear_recording(self) -> None:
+        self.commanded.clear()
+        self.recording.clear()
+
     def tcp_pose(self) -> tuple[np.ndarray, np.ndarray]:
         st = self.p.getLinkState(self.body, self.tcp, computeForwardKinematics=True, physicsClientId=self.world.cid)
         return np.array(st[4]), np.array(st[5])
@@ -238,12 +276,13 @@ class Agent:
 
     # -- motion ------------------------------------------------------------------------------------
     def plan_line(self, pos_to, quat_to, n: int, pos_from=None, quat_from=None, smooth: bool = True) -> np.ndarray:
-        """Joint waypoints (n, dof_arm) along a straight Cartesian segment, IK seeded along the path.
-        `smooth`: cosine time profile (rest to rest); otherwise constant Cartesian speed."""
+        """Joint waypoints (n, dof_arm) of the plan along a straight Cartesian segment (from the plan's
+        current pose), IK seeded along the path. `smooth`: cosine time profile (rest to rest);
+        otherwise constant Cartesian speed."""
         p = self.p
         if pos_from is None:
-            pos_from, quat_from = self.ik.fk(self.q_cmd)
-        out, seed = [], self.q_cmd.copy()
+            pos_from, quat_from = self.ik.fk(self.q_plan)
+        out, seed = [], self.q_plan.copy()
         for k in range(1, n + 1):
             s = k / n
             if smooth:
@@ -255,12 +294,15 @@ class Agent:
         return np.array(out)
 
     def run(self, q_path: np.ndarray | None, closure_to: float | None, duration: float, hz: float = 60.0, guard=None,
-            closure_path: np.ndarray | None = None) -> None:
+            closure_path: np.ndarray | None = None, reflex: bool = False) -> None:
         """Follow `q_path` (waypoints spread evenly over `duration`) while ramping the gripper closure
         to `closure_to`, or, with `closure_path` ((n,) one closure per waypoint), following it like the
         joints (replaying a recorded or generated action). Targets are interpolated at every physics
-        step (240 Hz); one action sample is recorded per control tick (`hz`). `guard(agent)` is checked
-        after every physics step and may return True to stop the arm where it is (a guarded move)."""
+        step (240 Hz); one action sample is recorded per control tick (`hz`), both the plan and the
+        measured state. `guard(agent)` is checked after every physics step and may return True to stop
+        the arm where it is (a guarded move): the plan goes on to its end, the arm stays held, and
+        the following motions run shifted by where it was held (`offset`). `reflex`: q_path is a path
+        of offsets from the plan, which holds still (Agent.retreat)."""
         world = self.world
         sub = max(1, int(round(1.0 / (hz * world.dt))))
         steps = max(1, int(round(duration * hz))) * sub
@@ -268,12 +310,17 @@ class Agent:
         stopped = False
         for k in range(1, steps + 1):
             s = k / steps
-            if q_path is not None and not stopped:
+            if q_path is not None:
                 pos = s * (len(q_path) - 1)
                 i = int(math.floor(pos))
                 j = min(i + 1, len(q_path) - 1)
                 w = pos - i
-                self.q_cmd = np.clip((1 - w) * q_path[i] + w * q_path[j], self.lower, self.upper)
+                if reflex:
+                    self.offset = (1 - w) * q_path[i] + w * q_path[j]
+                else:
+                    self.q_plan = np.clip((1 - w) * q_path[i] + w * q_path[j], self.lower, self.upper)
+                if not stopped:
+                    self.q_cmd = np.clip(self.q_plan + self.offset, self.lower, self.upper)
                 if closure_path is not None:
                     self.closure_cmd = float(np.clip((1 - w) * closure_path[i] + w * closure_path[j], 0.0, 1.0))
             if closure_to is not None:
@@ -288,19 +335,30 @@ class Agent:
                 self.q_cmd = self.arm_q()  # hold where the guard tripped
                 self._command()
             if k % sub == 0:
+                self.commanded.append(self.command_sample())
                 self.recording.append(self.action_sample())
                 for hook in self.tick_hooks:
                     hook()
+        if stopped:
+            self.offset = self.q_cmd - self.q_plan
 
-    def replay(self, action: np.ndarray, duration: float) -> None:
+    def retreat(self, shift, duration: float) -> None:
+        """A reflex of the controller, not part of the plan: move the arm by the Cartesian `shift` (m)
+        from where it is held, over `duration` s, while the plan stays where it is (so the recorded
+        commanded action holds still); the following motions keep the new offset."""
+        pos, quat = self.ik.fk(self.q_cmd)
+        goal, _ = self.ik.solve(np.asarray(pos) + np.asarray(shift), quat, self.q_cmd)
+        self.run(np.linspace(self.q_cmd - self.q_plan, goal - self.q_plan, 20), None, duration, reflex=True)
+
+    def replay(self, action: np.ndarray, duration: float, measured: bool = False) -> None:
         """Follow a recorded or generated action ((n, dof): arm joints + gripper closure, evenly spread
-        over `duration` s). A recording is what the arm did, not what it was commanded, and position
-        control follows a moving target with a first-order lag of dt / POSITION_GAIN (42 ms): played
-        as plain targets, a recorded motion would come out lagged twice, and a strike's peak speed
-        with it. So the command leads the path by that lag (velocity feed-forward), and the arm moves
-        as recorded."""
+        over `duration` s). A commanded action is played as it is: the controller's targets again.
+        A measured one (`measured`) is what the arm did, and position control follows a moving target
+        with a first-order lag of dt / POSITION_GAIN (42 ms): played as plain targets, it would come
+        out lagged twice, and a strike's peak speed with it. So the command leads the path by that lag
+        (velocity feed-forward), and the arm moves as recorded."""
         q = np.asarray(action, dtype=float)
-        lead = self.world.dt / POSITION_GAIN
+        lead = self.world.dt / POSITION_GAIN if measured else 0.0
         velocity = np.gradient(q[:, :-1], duration / max(len(q) - 1, 1), axis=0) if len(q) > 1 else 0.0 * q[:, :-1]
         self.run(q[:, :-1] + lead * velocity, None, duration, closure_path=q[:, -1])
 

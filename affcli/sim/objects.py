@@ -1,7 +1,7 @@
 """Objects the agents act on, built from primitive collision shapes (a cone from a convex mesh).
 
 An object is described by plain data (a dict from the scenario file):
-    {"name": ..., "shape": "box"|"cylinder"|"sphere"|"cone"|"plate", ...shape parameters (m)...,
+    {"name": ..., "shape": "box"|"cylinder"|"sphere"|"cone"|"cross"|"plate", ...shape parameters (m)...,
      "density": kg/m^3, "friction": μ, "rolling_friction": m, "spinning_friction": m}
 `rest_height(obj)` gives the height of its centre when it rests on the table in its default pose, and
 `rest_orientation(p, obj, yaw)` the orientation of that pose turned by `yaw` about the vertical. A cylinder
@@ -19,9 +19,11 @@ import numpy as np
 from affcli.errors import ConfigError
 from affcli.sim.urdf import cache_dir
 
-SHAPES = ("box", "cylinder", "sphere", "cone", "plate")
+# a cross is the non-convex one: two bars of footprint size[0] x thickness and thickness x size[1],
+# size[2] high, crossing at their centres (a plus sign seen from above)
+SHAPES = ("box", "cylinder", "sphere", "cone", "cross", "plate")
 _REQUIRED = {"box": ("size",), "cylinder": ("radius", "length"), "sphere": ("radius",), "cone": ("radius", "height"),
-             "plate": ("opening", "width", "depth")}
+             "cross": ("size", "thickness"), "plate": ("opening", "width", "depth")}
 
 
 def check_object(obj: dict, where: str | None = None) -> None:
@@ -49,6 +51,8 @@ def check_object(obj: dict, where: str | None = None) -> None:
             check_value(obj[key], spec, f"{where}{key}")
     if obj.get("lying", False) and shape != "cylinder":
         raise ConfigError(f"{where}lying = true applies to cylinders only, not a {shape}")
+    if shape == "cross" and obj["thickness"] >= min(obj["size"][0], obj["size"][1]):
+        raise ConfigError(f"{where}thickness ({obj['thickness']}) must be smaller than its footprint {obj['size'][:2]}")
     if shape == "plate" and obj["opening"] >= obj["width"]:
         raise ConfigError(f"{where}opening ({obj['opening']}) must be smaller than width ({obj['width']})")
 
@@ -63,6 +67,9 @@ def volume(obj: dict) -> float:
         return 4.0 / 3.0 * math.pi * obj["radius"] ** 3
     if s == "cone":
         return math.pi * obj["radius"] ** 2 * obj["height"] / 3.0
+    if s == "cross":
+        (a, b, h), w = obj["size"], obj["thickness"]
+        return (a * w + b * w - w * w) * h
     return 0.0
 
 
@@ -90,7 +97,7 @@ def _cone_mesh(radius: float, height: float, segments: int = 32) -> Path:
 def rest_height(obj: dict) -> float:
     """z of the body origin when resting on the table (default orientation)."""
     s = obj["shape"]
-    if s == "box":
+    if s in ("box", "cross"):
         return obj["size"][2] / 2.0
     if s == "cylinder":
         return obj["radius"] if obj.get("lying", False) else obj["length"] / 2.0
@@ -115,8 +122,8 @@ def extent_along(p, obj: dict, quat, d) -> float:
     R = np.array(p.getMatrixFromQuaternion(quat)).reshape(3, 3)
     u = R.T @ np.asarray(d, dtype=float)  # d in the object's frame
     s = obj["shape"]
-    if s == "box":
-        return float(np.dot(np.abs(u), np.asarray(obj["size"]) / 2.0))
+    if s in ("box", "cross"):
+        return float(max(np.dot(np.abs(u), np.asarray(half) / 2.0) for half in _boxes_of(obj)))
     if s == "sphere":
         return float(obj["radius"])
     if s == "cylinder":
@@ -125,6 +132,14 @@ def extent_along(p, obj: dict, quat, d) -> float:
         h, r = obj["height"], obj["radius"]
         return float(max(u[2] * 0.75 * h, -u[2] * 0.25 * h + r * math.sqrt(max(0.0, 1.0 - u[2] ** 2))))
     return obj["width"] / 2.0 * float(np.abs(u[:2]).max())  # plate: the square's half side
+
+
+def _boxes_of(obj: dict) -> list[list[float]]:
+    """Full extents of the boxes a box or a cross is made of (all centred on the object's origin)."""
+    if obj["shape"] == "box":
+        return [list(obj["size"])]
+    (a, b, h), w = obj["size"], obj["thickness"]
+    return [[a, w, h], [w, b, h]]
 
 
 def create_object(world, obj: dict, pos, quat=(0, 0, 0, 1)) -> int:
@@ -140,6 +155,10 @@ def create_object(world, obj: dict, pos, quat=(0, 0, 0, 1)) -> int:
         he = [v / 2.0 for v in obj["size"]]
         col = p.createCollisionShape(p.GEOM_BOX, halfExtents=he, physicsClientId=cid)
         vis = p.createVisualShape(p.GEOM_BOX, halfExtents=he, rgbaColor=color, physicsClientId=cid)
+    elif s == "cross":  # its two bars as one compound shape: non-convex without a mesh
+        he = [[v / 2.0 for v in size] for size in _boxes_of(obj)]
+        col = p.createCollisionShapeArray([p.GEOM_BOX] * 2, halfExtents=he, physicsClientId=cid)
+        vis = p.createVisualShapeArray([p.GEOM_BOX] * 2, halfExtents=he, physicsClientId=cid)
     elif s == "cylinder":
         col = p.createCollisionShape(p.GEOM_CYLINDER, radius=obj["radius"], height=obj["length"], physicsClientId=cid)
         vis = p.createVisualShape(p.GEOM_CYLINDER, radius=obj["radius"], length=obj["length"], rgbaColor=color, physicsClientId=cid)
@@ -152,6 +171,8 @@ def create_object(world, obj: dict, pos, quat=(0, 0, 0, 1)) -> int:
         vis = p.createVisualShape(p.GEOM_MESH, fileName=mesh, rgbaColor=color, physicsClientId=cid)
     mass = obj.get("mass", obj.get("density", 400.0) * volume(obj))
     body = p.createMultiBody(mass, col, vis, list(pos), list(quat), physicsClientId=cid)
+    if s == "cross":  # a visual shape array takes no colour
+        p.changeVisualShape(body, -1, rgbaColor=color, physicsClientId=cid)
     p.changeDynamics(
         body, -1,
         lateralFriction=obj.get("friction", 0.8),

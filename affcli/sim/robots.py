@@ -1,7 +1,8 @@
 """The agent registry (arm + gripper per embodiment) and the runtime that drives an agent.
 
-An agent's action is recorded as its measured arm joint angles plus one gripper-closure value in
-[0, 1] (0 = open, 1 = commanded fully closed, measured from the finger joints), so `dof = len(arm) + 1`.
+An agent's action is its arm joint angles plus one gripper-closure value in [0, 1] (0 = open,
+1 = commanded fully closed), so `dof = len(arm) + 1`; it is recorded twice, as commanded (joint
+targets + closure command) and as measured (the joints and the closure read from the fingers).
 
 Grippers are data: each driven finger joint has an open and a closed target, and a closure c in [0, 1]
 sets every driven joint to open + c (closed - open). This one rule also drives the coupled joints that
@@ -22,13 +23,18 @@ from affcli.sim.urdf import Composition, ExtraLink, Mount
 @dataclass(frozen=True)
 class GripperSpec:
     drive: dict[str, tuple[float, float]]  # joint -> (open target, closed target)
-    force: float  # N or Nm per driven joint: what the fingers squeeze with
+    force: float  # N or Nm per driven joint: what the fingers squeeze with (the motor's limit)
     hold: dict[str, float] = field(default_factory=dict)  # joints held at a fixed value (e.g. Barrett spread)
     max_opening: float = 0.0  # m, inner distance between opposing pads when open (documentation + checks)
     pads: tuple[str, ...] = ()  # links whose contacts count as "finger pad touching"
     # worm-driven fingers (the Barrett hand) cannot be back-driven: a finger that stalls on the object
     # keeps its angle. Without this, F1+F2 (two fingers) shove the object against the lone thumb F3.
     self_locking: bool = False
+    joint_force: dict[str, float] = field(default_factory=dict)  # per-joint limits replacing `force`
+
+    def forces(self) -> list[float]:
+        """The force limit of each driven joint, in `drive` order."""
+        return [self.joint_force.get(n, self.force) for n in self.drive]
 
 
 @dataclass(frozen=True)
@@ -56,7 +62,10 @@ _BARRETT = GripperSpec(
         **{f"bh_f{i}_prox": (0.0, _BARRETT_PROX_CLOSED) for i in (1, 2, 3)},
         **{f"bh_f{i}_dist": (0.0, _BARRETT_PROX_CLOSED / 3.0) for i in (1, 2, 3)},
     },
-    force=8.0,
+    # Nm: the proximal joints push the finger at ~8 cm (about 10 N); the distal ones act at ~3 cm, so
+    # a third of it gives them the same fingertip force. The three fingers squeeze with ~40 N at most.
+    force=0.6,
+    joint_force={f"bh_f{i}_dist": 0.2 for i in (1, 2, 3)},
     hold={"bh_spread_1": 0.0, "bh_spread_2": 0.0},
     self_locking=True,
     pads=("bh_f1_dist_link", "bh_f2_dist_link", "bh_f3_dist_link", "bh_f1_prox_link", "bh_f2_prox_link", "bh_f3_prox_link"),
@@ -109,8 +118,8 @@ def _registry() -> dict[str, AgentSpec]:
             tcp_link="right_gripper",
             gripper=GripperSpec(
                 drive={"r_gripper_l_finger_joint": (0.020833, 0.0), "r_gripper_r_finger_joint": (-0.020833, 0.0)},
-                force=30.0,
-                max_opening=0.048,  # at the fingertips (the pads themselves open to 0.060 m)
+                force=15.0,  # N per finger: a bounded squeeze of about 30 N
+                max_opening=0.046,  # at the fingertips (the pads themselves open to 0.060 m)
                 pads=("r_gripper_l_finger", "r_gripper_r_finger", "r_gripper_l_finger_tip", "r_gripper_r_finger_tip"),
             ),
             base_xyz=(-0.7, 0.25, 0.05),

@@ -23,7 +23,8 @@ class Rollout:
     """One rollout as recorded at the control rate, before resampling."""
 
     effect: np.ndarray  # (n, d_effect) raw samples, one per control tick
-    action: np.ndarray  # (n, dof) measured arm joints + gripper closure, one per control tick
+    action: np.ndarray  # (n, dof) commanded arm joint targets + closure command, one per control tick
+    measured: np.ndarray  # (n, dof) measured arm joints + gripper closure at the same ticks
     depth: np.ndarray  # (H, W) metres: the object before the action
     outcome: int  # code into the scenario's OUTCOMES
     extras: dict[str, np.ndarray] = field(default_factory=dict)  # scenario-specific per-row arrays
@@ -272,6 +273,13 @@ def check_value(v, spec, label: str) -> None:
 AGENT_NAMES = tuple(AGENTS)
 MOTION_S = "(0, 60]"  # s: a phase of the motion (a zero-length move is no motion)
 WAIT_S = "[0, 60]"  # s: holding still (0: no wait)
+# the two recordings of an agent's action (Agent.recorded_actions); the first is the default model channel
+ACTION_CHANNELS = ("commanded", "measured")
+
+
+def action_channel(cfg: dict) -> str:
+    """Which recording a dataset's joints/<agent> holds (the config's action_channel, default commanded)."""
+    return cfg.get("action_channel", ACTION_CHANNELS[0])
 
 CAMERA = Table({
     "eye": optional(List(Num("[-10, 10]"), 3, "m, camera position")),
@@ -289,6 +297,9 @@ COMMON = {
     "T": Int("[10, 1000]", "time points each rollout is resampled onto"),
     "image_size": List(Int("[8, 512]"), 2, "[H, W] pixels of the depth image"),
     "camera": CAMERA,
+    "action_channel": optional(Str(choices=ACTION_CHANNELS, doc="what joints/<agent> holds: the commanded motion "
+                                   "(joint targets + closure command, the paper's action; default) or the measured one; "
+                                   "the other is kept as <other>/<agent>")),
 }
 
 
@@ -306,7 +317,8 @@ PLACE = Table({"xy": List(Num("[-1, 1]"), 2, "m, nominal object start on the tab
 # Object keys (affcli/sim/objects.py): the shape's size parameters (check_object says which shape needs
 # which), material and pose. A scenario's [[objects]] schema (object_schema) takes those it honours.
 OBJECT_KEYS = {
-    "size": List(Num("(0, 2)"), 3, "box: m, full extents (x, y, z)"),
+    "size": List(Num("(0, 2)"), 3, "box, cross: m, full extents (x, y, z)"),
+    "thickness": Num("(0, 2)", "cross: m, width of its two bars (< the footprint)"),
     "radius": Num("(0, 2)", "cylinder, sphere, cone: m"),
     "length": Num("(0, 2)", "cylinder: m, along its axis"),
     "height": Num("(0, 2)", "cone: m"),
@@ -353,7 +365,7 @@ def object_schema(shapes: tuple[str, ...], keys: tuple[str, ...], **tags) -> Lis
 def object_top(obj: dict) -> float:
     """Height of the object's highest point above the table when it rests in its default pose."""
     s = obj["shape"]
-    if s == "box":
+    if s in ("box", "cross"):
         return obj["size"][2]
     if s == "cylinder":
         return 2 * obj["radius"] if obj.get("lying", False) else obj["length"]
@@ -369,6 +381,8 @@ def object_reach(obj: dict) -> float:
     s = obj["shape"]
     if s == "box":
         return math.hypot(obj["size"][0], obj["size"][1]) / 2.0
+    if s == "cross":
+        return math.hypot(max(obj["size"][:2]), obj["thickness"]) / 2.0
     if s == "cylinder":
         return math.hypot(obj["length"] / 2.0, obj["radius"]) if obj.get("lying", False) else obj["radius"]
     if s == "plate":

@@ -6,15 +6,17 @@ from __future__ import annotations
 import numpy as np
 
 from affcli.sim.camera import render_depth
+from affcli.sim.contact import CONTACT_EXTRAS, watch
 from affcli.sim.objects import create_object
 from affcli.sim.robots import down_quat, get_agent
 from affcli.sim.scenarios.common import (AGENT_NAMES, MATERIAL, MOTION_S, WAIT_S, Fail, List, Num, Rollout, Str, Table,
-                                         Tables, camera, noise, object_schema, object_start, optional)
+                                         Tables, camera, noise, object_schema, object_start, object_top, optional)
 
 OUTCOMES = ["not_lifted", "lifted"]
+SHAPES = ("box", "cylinder", "cross")  # upright cylinders; the cross is the non-convex one
 ACTIONS = ["grasp"]
 EFFECT = {"name": "object_displacement", "units": "m", "dim": 3}
-EXTRAS = {"object_pose": (4,)}  # object start (x, y, z, yaw)
+EXTRAS = {"object_pose": (4,), **CONTACT_EXTRAS}  # object start (x, y, z, yaw); contact forces
 
 
 # the config's keys (common.COMMON adds scenario, agents, rollouts_per_object, T, image_size, camera):
@@ -23,18 +25,30 @@ SCHEMA = {
     "noise": noise(),
     "motion": Table({
         "approach": Num(MOTION_S, "s, home -> above the object"),
-        "descend": Num(MOTION_S, "s, down to the grasp height"),
+        "descend": Num(MOTION_S, "s, down to guard_margin above the object's top"),
+        "guarded_speed": Num("(0, 1]", "m/s, constant speed of the guarded last part of the descent"),
+        "guard_margin": Num("[0, 0.2]", "m, half-height of the band about the object's top crossed at guarded_speed"),
+        "grasp_descend": Num(MOTION_S, "s, from below that band down to the grasp height (still guarded)"),
+        "back_off": Num("[0, 0.2]", "m, how far the hand rises when the guard stops it (then closes, then lifts)"),
+        "settle": Num(MOTION_S, "s, after the descent: the back-off of a stopped hand (the plan holds still)"),
         "close": Num(MOTION_S, "s, closing the hand"),
         "lift": Num(MOTION_S, "s, lifting"),
         "hold": Num(WAIT_S, "s, holding still after the lift"),
         "clearance": Num("(0, 1]", "m, pre-grasp TCP height above the object's top"),
         "lift_height": Num("(0, 1]", "m, how far the TCP rises after closing"),
         "lifted_threshold": Num("(0, 1]", "m, object rise that counts as lifted (< lift_height)"),
+        "guard_force": Num("(0, 200]", "N, hand-object force that stops the descent (a hand landing on the object's top)"),
+    }),
+    "pads": Table({
+        "contact_stiffness": Num("(0, 1e9]", "N/m, the finger pads' contact stiffness (rubber)"),
+        "contact_damping": Num("(0, 1e9]", "N s/m"),
     }),
     "agent_params": Tables(Table({
-        "tcp_height": Num("[-0.05, 0.5]", "m, TCP height above the table when closing (below every object's top)"),
+        "tcp_height": Num("[-0.05, 0.5]", "m, lowest TCP height above the table when closing (below every object's top)"),
+        "grasp_depth": Num("(0, 0.5]", "m, how far below the object's top the TCP closes at most (the fingers' reach: "
+                           "deeper, the palm or the finger bases meet a tall object)"),
     }), AGENT_NAMES, "one [agent_params.NAME] per agent"),
-    "objects": object_schema(("box",), MATERIAL + ("yaw_noise",), graspable=optional(List(
+    "objects": object_schema(SHAPES, MATERIAL + ("yaw_noise",), graspable=optional(List(
         Str(choices=AGENT_NAMES, noun="agent"), doc="agents expected to lift it (documentation and tests)", unique=True))),
 }
 
@@ -51,9 +65,9 @@ def check(cfg: dict) -> None:
             raise Fail("", f"lacks [agent_params.{a}] tcp_height")
         h = cfg["agent_params"][a]["tcp_height"]
         for o in cfg["objects"]:
-            if h >= o["size"][2]:
+            if h >= object_top(o):
                 raise Fail(f"[agent_params.{a}]", f"tcp_height ({h}) must be below the top of [[objects]] {o['name']!r} "
-                           f"({o['size'][2]} m): the hand would close above it")
+                           f"({object_top(o)} m): the hand would close above it")
 
 
 def plan(cfg: dict) -> list[dict]:
@@ -78,23 +92,46 @@ def run(world, cfg: dict, item: dict, rng: np.random.Generator, agents) -> Rollo
     start = np.array(p.getBasePositionAndOrientation(body)[0])
 
     agent: Agent = agents(get_agent(item["agent"]))
+    contact = watch(agent, body)
+    # rubber fingertip pads: a compliant contact, as on the real hands (a rigid one turns a
+    # fingertip landing at guarded speed into a one-step impulse that no real sensor reads)
+    pads = cfg["pads"]
+    for link in agent.pad_links:
+        p.changeDynamics(agent.body, link, contactStiffness=pads["contact_stiffness"],
+                         contactDamping=pads["contact_damping"], physicsClientId=world.cid)
     effect: list[np.ndarray] = []
     agent.tick_hooks.append(lambda: effect.append(np.array(p.getBasePositionAndOrientation(body)[0]) - start))
 
-    top = obj["size"][2]
+    top = float(p.getAABB(body)[1][2])  # the object's top as the scene shows it (a depth camera would)
     quat = down_quat(p, yaw)  # fingers aligned with the object's faces
     above = [start[0], start[1], top + m["clearance"]]
-    grasp = [start[0], start[1], cfg["agent_params"][item["agent"]]["tcp_height"]]
+    ap = cfg["agent_params"][item["agent"]]
+    grasp = [start[0], start[1], max(ap["tcp_height"], top - ap["grasp_depth"])]  # as deep as the fingers reach
+    band = [top + m["guard_margin"], max(top - m["guard_margin"], grasp[2])]  # where the top may be met
     agent.move_to(above, quat, m["approach"], closure_to=0.0)
-    agent.move_to(grasp, quat, m["descend"])
-    agent.grip(1.0, m["close"])
+    agent.move_to([*grasp[:2], band[0]], quat, m["descend"])
+    # the guarded part: fingers that land on the top of an object wider than the hand opens stop
+    # there at guard_force, as a real arm's force-limited move does, instead of pressing it into the
+    # table; the grasp then closes where the hand stopped (on nothing) and the lift follows. The band
+    # about the top is crossed slowly, at constant speed: the impact of a rigid fingertip grows with speed
+    guard = lambda _: contact.force_now() > m["guard_force"]  # noqa: E731
+    tripped = []
+    trip = lambda a: guard(a) and not tripped.append(True)  # noqa: E731
+    agent.move_to([*grasp[:2], band[1]], quat, (band[0] - band[1]) / m["guarded_speed"], n_way=10, smooth=False, guard=trip)
+    # the same plan whether or not the hand was stopped (the commanded action is the motion asked
+    # for; the guard and the back-off are the controller's reflexes, which the measured action shows)
+    agent.move_to(grasp, quat, m["grasp_descend"], guard=(lambda _: True) if tripped else trip)
+    # stopped above the grasp height: back off, so that the hand closes on nothing (not pinching the top)
+    agent.retreat([0.0, 0.0, m["back_off"] if tripped else 0.0], m["settle"])
+    agent.grip(1.0, m["close"])  # fingers close to contact, then squeeze with the motor's bounded force
     agent.move_to([grasp[0], grasp[1], grasp[2] + m["lift_height"]], quat, m["lift"])
     agent.wait(m["hold"])
 
     rise = float(p.getBasePositionAndOrientation(body)[0][2] - start[2])
     held = len(agent.pad_contacts(body)) >= 2
     outcome = OUTCOMES.index("lifted") if (rise > m["lifted_threshold"] and held) else OUTCOMES.index("not_lifted")
+    commanded, measured = agent.recorded_actions()
     return Rollout(
-        effect=np.array(effect), action=np.array(agent.recording), depth=depth, outcome=outcome,
-        extras={"object_pose": np.array([start[0], start[1], start[2], yaw], dtype=np.float32)},
+        effect=np.array(effect), action=commanded, measured=measured, depth=depth, outcome=outcome,
+        extras={"object_pose": np.array([start[0], start[1], start[2], yaw], dtype=np.float32), **contact.extras()},
     )

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from affcli.sim.camera import render_depth
+from affcli.sim.contact import CONTACT_EXTRAS, watch
 from affcli.sim.objects import create_object
 from affcli.sim.robots import down_quat, get_agent, with_tool
 from affcli.sim.scenarios.common import (MOTION_S, WAIT_S, Bool, Fail, List, Num, Rollout, Str, Table, camera, noise,
@@ -15,7 +16,7 @@ from affcli.sim.urdf import ExtraLink
 OUTCOMES = ["not_inserted", "inserted"]
 ACTIONS = ["insert"]
 EFFECT = {"name": "wrist_force", "units": "N", "dim": 3}
-EXTRAS = {"object_pose": (4,), "tip_depth": (1,)}  # plate (x, y, z, yaw); lowest rod tip height (m)
+EXTRAS = {"object_pose": (4,), "tip_depth": (1,), **CONTACT_EXTRAS}  # plate (x, y, z, yaw); lowest rod tip height (m); contact
 
 
 # the config's keys (common.COMMON adds scenario, rollouts_per_object, T, image_size, camera): key ->
@@ -90,6 +91,7 @@ def run(world, cfg: dict, item: dict, rng: np.random.Generator, agents) -> Rollo
     depth = render_depth(world, camera(cfg))
 
     agent = agents(rod_agent(cfg))
+    contact = watch(agent, plate)
     palm_joint = agent.joints["affcli_mount_0"].index  # tool0 -> hand: where the wrist F/T sensor sits
     p.enableJointForceTorqueSensor(agent.body, palm_joint, True, physicsClientId=world.cid)
     rod_link = agent.links["rod"]
@@ -130,7 +132,7 @@ def run(world, cfg: dict, item: dict, rng: np.random.Generator, agents) -> Rollo
         acc.clear()
 
     agent.tick_hooks.append(read_sensor)
-    agent.recording.clear()  # the action is the descent: what the force responds to
+    agent.clear_recording()  # the action is the descent: what the force responds to
     lowest = [np.inf]
 
     def guard(a) -> bool:
@@ -140,8 +142,9 @@ def run(world, cfg: dict, item: dict, rng: np.random.Generator, agents) -> Rollo
     agent.move_to([*goal_xy, m["end_height"] + offset], quat, m["descend"], n_way=40, guard=guard, smooth=False)
     agent.wait(m["hold"])
     inserted = lowest[0] < plate_top - m["inserted_depth"]
+    commanded, measured = agent.recorded_actions()
     return Rollout(
-        effect=np.array(effect), action=np.array(agent.recording), depth=depth,
+        effect=np.array(effect), action=commanded, measured=measured, depth=depth,
         outcome=OUTCOMES.index("inserted" if inserted else "not_inserted"),
-        extras={"object_pose": np.array([xy[0], xy[1], 0.0, yaw]), "tip_depth": np.array([lowest[0]])},
+        extras={"object_pose": np.array([xy[0], xy[1], 0.0, yaw]), "tip_depth": np.array([lowest[0]]), **contact.extras()},
     )

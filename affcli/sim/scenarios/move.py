@@ -5,9 +5,22 @@ itself), so the action depends on the object and on the target. Targets vary con
 sector in front of the object. Effect: object position change (m, 3-D) over the rollout, including a
 wait at the end so that a struck object comes to rest.
 
-How hard to strike is not scripted: before its first strike of an object, each worker learns the
-object's roll distance as a function of the stroke duration from a few real test strikes in
-simulation (deterministic, the same in every process) and inverts it for the target distance.
+Reach is a checked property, not a hope: `check(cfg)` refuses a [targets] sector beyond the documented
+one (REACH per action, HEADING_LIMIT_DEG), and a box whose push would slip on the fingers; at run time,
+before the first rollout, every rollable object's calibration must roll it over the config's whole
+distance range at every heading, or the collection stops with a ConfigError naming what it reaches.
+
+A push meets a box flat on its face: the fingers' front face turns parallel to the box face nearest to
+square with the push and presses where the line through the box's centre along the push crosses it.
+(With the fingers square to the push instead, a box whose face is turned by up to 36° from the push, as
+at ±30° headings with the yaw noise, is met at its rear corner; it pivots about that corner on the
+fingers until flush and ends 1-3.5 cm off the line, to the outside.)
+
+How hard to strike is not scripted: a stroke is a cosine profile at a fixed peak acceleration
+(`strike_accel`, what the arm's 30 Nm elbow sustains), so a longer stroke is a faster one. Before its
+first rollout, each worker learns every rollable object's roll distance as a function of the stroke
+duration from a few real test strikes in simulation (deterministic, the same in every process) and
+inverts it for the target distance.
 
 `--demos` (config `demos = true`): no robot. An "experimenter" moves the object with an external
 force on its centre of mass: it guides a non-rollable object along the same kind of path to the target
@@ -28,16 +41,18 @@ from __future__ import annotations
 
 import json
 import math
-from functools import partial
+from dataclasses import dataclass
 
 import numpy as np
 
+from affcli.errors import ConfigError
 from affcli.sim.camera import render_depth
 from affcli.sim.objects import rest_height
 from affcli.sim.robots import get_agent
 from affcli.sim.scenarios.common import (MATERIAL, MOTION_S, PLACE, POSE, WAIT_S, Bool, Fail, Int, List, Num, Rollout, Str,
                                          Table, camera, check_on_table, noise, object_reach, object_schema, object_start,
                                          optional, place_object, place_xy)
+from affcli.sim.contact import CONTACT_EXTRAS
 from affcli.sim.scenarios.pushing import MotionRecorder, approach, checked_move, half_extent, hand_quat, recorded_rollout
 
 OUTCOMES = ["missed", "reached"]
@@ -48,11 +63,29 @@ EXTRAS = {
     "object_pose": (4,),  # where the object was placed: x, y, z, yaw (rebuild with common.place_object)
     "final_error": (1,),  # horizontal distance of the final object position from the target, m
     "split": (1,),  # 0 train, 1 test: every `holdout_every`-th rollout of an object, and every demo
+    **CONTACT_EXTRAS,  # the largest hand-object force (N; 0 for a demo) and table penetration (m)
 }
 TUPLE_BY = ("rollout",)  # targets are continuous: every rollout is its own affordance tuple
 OBJECT_ACTIONS = ("push", "strike")
 
-_calibrations: dict[str, np.ndarray] = {}  # per-process cache of pure functions of the config
+# The documented reach, which check(cfg) enforces: target distance (m, object centre to target centre)
+# per object action, and the heading sector (deg, either side of +x). Inside it, with the shipped
+# [motion] and [hand], every target of the documented objects is reached within 3 cm
+# (tests/test_move_ranges.py). 30 cm: the hardest calibration stroke (0.42 s, where the elbow's 30 Nm
+# saturates) rolls the documented objects 35-44 cm, a margin of 15% or more; and the largest objects
+# then come within 5 mm of the table's edge (check_on_table). 30°: a box with its 0.1 rad of yaw noise
+# is then pushed up to 35.7° off its face normal, and at 45° it would slip on these fingers
+# (tan 45° = 1 > 1.2 x 0.8; STICK_MARGIN). 10 cm for a strike: the gentlest calibration stroke (0.13 s,
+# 2 cm long) already rolls a 4 cm sphere 5-6 cm, so nearer targets lie outside its calibration.
+REACH = {"push": (0.05, 0.30), "strike": (0.10, 0.30)}
+HEADING_LIMIT_DEG = 30.0
+# The xArm gripper's finger friction (assets/xarm_gripper.urdf). A box pushed at an angle alpha off its
+# face normal rides on the fingers only while tan(alpha) < FINGER_FRICTION * friction (PyBullet
+# multiplies the two coefficients); STICK_MARGIN keeps a margin below that edge.
+FINGER_FRICTION = 1.2
+STICK_MARGIN = 0.9
+
+_calibrations: dict[str, "Calibration"] = {}  # per-process cache of pure functions of the config
 
 
 # the config's keys (common.COMMON adds scenario, rollouts_per_object, T, image_size, camera): key ->
@@ -63,8 +96,9 @@ SCHEMA = {
     "place": PLACE,
     "noise": noise(),
     "targets": Table({
-        "distance": List(Num("(0, 1]"), 2, "m, [low, high] of the uniform target distance", order="<="),
-        "heading_deg": List(Num("[-180, 180]"), 2, "deg, [low, high] of the uniform target heading (0 = +x)", order="<="),
+        "distance": List(Num("(0, 1]"), 2, "m, [low, high] of the uniform target distance (documented: REACH)", order="<="),
+        "heading_deg": List(Num("[-180, 180]"), 2, "deg, [low, high] of the uniform target heading (0 = +x; documented: ±30)",
+                            order="<="),
         "holdout_every": Int("[0, 1000000]", "every n-th rollout of each object is split test (0: none)"),
     }),
     "motion": Table({
@@ -74,7 +108,7 @@ SCHEMA = {
         "standoff": Num("[0, 0.5]", "m, push: gap between the fingers and the object before the push"),
         "push_speed": Num("(0, 5]", "m/s, push: mean speed"),
         "push_min": Num(MOTION_S, "s, push: shortest duration"),
-        "stroke": Num("(0, 0.5]", "m, strike: stroke length (> strike_gap)"),
+        "strike_accel": Num("(0, 50]", "m/s^2, strike: peak acceleration of the stroke (a stroke of T s is 2 a T^2 / pi^2 m long)"),
         "strike_gap": Num("[0, 0.5]", "m, strike: gap between the fingers and the object at the stroke's start"),
         "wait": Num(WAIT_S, "s, after the action"),
         "reach_tolerance": Num("(0, 1]", "m, final distance from the target that counts as reached"),
@@ -98,19 +132,63 @@ SCHEMA = {
 }
 
 
+def stroke_length(m: dict, duration: float) -> float:
+    """m a strike of `duration` s travels: a rest-to-rest cosine whose peak acceleration is
+    strike_accel (x = L/2 (1 - cos(pi t / T)) peaks at L pi^2 / (2 T^2))."""
+    return 2.0 * m["strike_accel"] * duration ** 2 / math.pi ** 2
+
+
 def check(cfg: dict) -> None:
     """Cross-key checks (after SCHEMA): the descent goes down to the push height, a strike reaches the
-    object, and every target (and the object on it) stays on the table."""
+    object, every target (and the object on it) stays on the table, the target sector lies within the
+    documented reach of every object's action, and a pushed box rides on the fingers."""
     m, h, t = cfg["motion"], cfg["hand"], cfg["targets"]
     if h["height"] >= m["approach_height"]:
         raise Fail("[hand]", f"height ({h['height']}) must be below [motion] approach_height ({m['approach_height']}): "
                    "the hand descends to the push")
-    if m["strike_gap"] >= m["stroke"]:
-        raise Fail("[motion]", f"strike_gap ({m['strike_gap']}) must be shorter than stroke ({m['stroke']}), "
-                   "or a strike never touches the object")
+    shortest = stroke_length(m, m["calibration_strokes"][0])
+    if m["strike_gap"] >= shortest:
+        raise Fail("[motion]", f"strike_gap ({m['strike_gap']}) must be shorter than the shortest stroke ({shortest:.3g} m: "
+                   f"calibration_strokes[0] = {m['calibration_strokes'][0]} s at strike_accel {m['strike_accel']}), "
+                   "or that strike never touches the object")
     for o in cfg["objects"]:
         reach = cfg["noise"]["xy"] + t["distance"][1] + object_reach(o)
         check_on_table(cfg, f"[[objects]] {o['name']!r} at its farthest target ([targets] distance)", place_xy(cfg), reach)
+    lo, hi = t["heading_deg"]
+    if lo < -HEADING_LIMIT_DEG or hi > HEADING_LIMIT_DEG:
+        raise Fail("[targets]", f"heading_deg {t['heading_deg']} reaches beyond the documented sector "
+                   f"[{-HEADING_LIMIT_DEG:g}, {HEADING_LIMIT_DEG:g}] deg that move's push and strike are checked for")
+    for action in sorted({o["action"] for o in cfg["objects"]}):
+        r_lo, r_hi = REACH[action]
+        d_lo, d_hi = t["distance"]
+        if d_lo < r_lo or d_hi > r_hi:
+            names = ", ".join(repr(o["name"]) for o in cfg["objects"] if o["action"] == action)
+            raise Fail("[targets]", f"distance {t['distance']} reaches beyond the documented reach of a {action} "
+                       f"([{r_lo:g}, {r_hi:g}] m; objects {names}): such targets would be missed, not reached")
+    for o in cfg["objects"]:
+        if o["shape"] == "box" and o["action"] == "push":
+            alpha = _face_angle(cfg, o)
+            mu = FINGER_FRICTION * o.get("friction", 0.8)
+            if math.tan(math.radians(alpha)) > STICK_MARGIN * mu:
+                raise Fail(f"[[objects]] {o['name']!r}", f"friction ({o.get('friction', 0.8)}) is too low for the "
+                           f"[targets] heading_deg and yaw noise: pushed up to {alpha:.1f} deg off its face normal, the box "
+                           f"slips on the fingers unless tan({alpha:.1f} deg) = {math.tan(math.radians(alpha)):.2f} <= "
+                           f"{STICK_MARGIN} x {FINGER_FRICTION} x friction")
+
+
+def _face_angle(cfg: dict, obj: dict) -> float:
+    """deg, the largest angle between a push and the box face nearest to square with it, over the
+    [targets] heading sector and the box's start yaw (yaw_deg ± its yaw noise)."""
+    noise_deg = math.degrees(obj.get("yaw_noise", cfg["noise"]["yaw"]))
+    yaw0 = obj.get("yaw_deg", 0.0)
+    h_lo, h_hi = cfg["targets"]["heading_deg"]
+    if obj.get("face_target", False):  # the box turns with the heading: only its own yaw is left
+        h_lo = h_hi = 0.0
+    a, b = h_lo - yaw0 - noise_deg, h_hi - yaw0 + noise_deg  # heading relative to the box
+    if b - a >= 90.0 or math.floor((b - 45.0) / 90.0) != math.floor((a - 45.0) / 90.0):
+        return 45.0  # the interval holds a diagonal (45° + k 90°): the worst case
+    off = lambda r: abs(r - 90.0 * round(r / 90.0))
+    return max(off(a), off(b))
 
 
 def plan(cfg: dict) -> list[dict]:
@@ -143,35 +221,39 @@ def sample_task(cfg: dict, rng: np.random.Generator, obj: dict) -> tuple[np.ndar
 
 def run(world, cfg: dict, item: dict, rng: np.random.Generator, agents) -> Rollout:
     obj = cfg["objects"][item["object"]]
+    demo = item["action"] == "demo"
+    # every rollable object's calibration covers the whole target range, or nothing is collected: a
+    # worker checks them all before its first rollout (cached, so only once)
+    check_reach(world, cfg, agents, demo)
     pos, yaw, heading, distance = sample_task(cfg, rng, obj)
     # how hard to hit a rollable object: the robot's stroke duration or the experimenter's release
     # speed for this distance (None: a push, which simply goes all the way)
     strength = None
     if obj["action"] == "strike":
-        calibrated = flick_speed if item["action"] == "demo" else partial(strike_duration, agents=agents)
-        strength = calibrated(world, cfg, obj, heading=heading, distance=distance)
+        strength = calibration(world, cfg, obj, agents, demo).control(obj, heading, distance)
     body, start = start_state(world, obj, [*pos, yaw])  # a fresh world: calibration runs may have used it
     depth = render_depth(world, camera(cfg))
     d = np.array([math.cos(heading), math.sin(heading)])
     target = np.array([*(start[:2] + distance * d), start[2]])
 
-    if item["action"] == "demo":
+    if demo:
         rec = experimenter(world, cfg, obj, body, start, d, target, strength)
-        action = np.zeros((len(rec.effect), get_agent("xarm7").dof))
+        action = measured = np.zeros((len(rec.effect), get_agent("xarm7").dof))
     else:
-        rec, action = recorded_rollout(
+        rec, action, measured = recorded_rollout(
             agents, "xarm7", body, start, lambda agent: robot_move(agent, cfg, item["action"], obj, body, start, d, target, strength))
 
     final = rec.position()
     err = float(np.linalg.norm(final[:2] - target[:2]))
     return Rollout(
-        effect=np.array(rec.effect), action=action, depth=depth,
+        effect=np.array(rec.effect), action=action, measured=measured, depth=depth,
         outcome=OUTCOMES.index("reached" if err <= cfg["motion"]["reach_tolerance"] else "missed"),
         extras={
             "target": target.astype(np.float32),
             "object_pose": np.array([*pos, yaw], dtype=np.float32),
             "final_error": np.array([err], dtype=np.float32),
             "split": np.array([item["split"]], dtype=np.float32),
+            **rec.contact_extras(),
         },
     )
 
@@ -185,68 +267,189 @@ def start_state(world, obj: dict, pose) -> tuple[int, np.ndarray]:
 
 
 # -- the robot --------------------------------------------------------------------------------------
+def contact_face(p, cid: int, body: int, obj: dict, d) -> tuple[np.ndarray, float]:
+    """Where the fingers meet the object for a push along the horizontal unit vector d: (u, t), the
+    fingers' front face normal u (horizontal unit vector; the hand's x axis) and the distance t behind
+    the object's centre, along d, of the point the fingers press (which lies on the line through the
+    centre along d, so that the push neither turns the object nor sends it sideways).
+
+    A box is met flat on the face nearest to square with d: u is that face's inward normal, and the
+    fingers press where the line crosses the face (t = half depth / cos(angle)); the box rides on the
+    fingers at that angle while friction holds (check: STICK_MARGIN). Any other shape (round, or a
+    lying cylinder square to the push) is met square to d at its rearmost point."""
+    d = np.asarray(d, dtype=float)
+    if obj["shape"] != "box":
+        return d, half_extent(p, cid, body, obj, d)
+    quat = p.getBasePositionAndOrientation(body, physicsClientId=cid)[1]
+    R = np.array(p.getMatrixFromQuaternion(quat)).reshape(3, 3)
+    faces = [(s * R[:2, k] / np.linalg.norm(R[:2, k]), obj["size"][k] / 2.0) for k in (0, 1) for s in (1.0, -1.0)]
+    u, half = max(faces, key=lambda f: float(np.dot(f[0], d)))
+    return u, half / float(np.dot(u, d))
+
+
 def robot_move(agent, cfg: dict, action: str, obj: dict, body: int, start, d, target, stroke_time: float | None) -> None:
     """Approach behind the object and push it to the target, or strike it with a stroke of
-    `stroke_time` s: the fingers start just behind it and carry it along while the cosine profile
-    speeds up; from mid-stroke the hand slows down and the object rolls off. Then wait."""
+    `stroke_time` s at the peak acceleration strike_accel (so stroke_length(m, stroke_time) long): the
+    fingers start just behind it and carry it along while the cosine profile speeds up (a lying
+    cylinder slides while carried: the fingers' friction holds its back); from mid-stroke the hand
+    slows down and the object rolls off. Then wait."""
     p, cid = agent.p, agent.world.cid
     m, h = cfg["motion"], cfg["hand"]
-    quat = hand_quat(p, "down", math.atan2(d[1], d[0]))
-    rear = half_extent(p, cid, body, obj, d) + h["reach"]  # TCP offset behind the object's centre at contact
+    u, behind = contact_face(p, cid, body, obj, d)
+    quat = hand_quat(p, "down", math.atan2(u[1], u[0]))
+    # the TCP when the fingers' front face touches the object: the pressed point less the reach
+    touch = np.asarray(start[:2]) - behind * np.asarray(d) - h["reach"] * u
     if action == "push":
-        pre = np.array([*(start[:2] - (rear + m["standoff"]) * d), h["height"]])
-        end = np.array([*(target[:2] - rear * d), h["height"]])
+        pre = np.array([*(touch - m["standoff"] * d), h["height"]])
+        end = np.array([*(touch + (np.asarray(target[:2]) - np.asarray(start[:2]))), h["height"]])
         duration = max(float(np.linalg.norm(end[:2] - pre[:2])) / m["push_speed"], m["push_min"])
     else:
-        pre = np.array([*(start[:2] - (rear + m["strike_gap"]) * d), h["height"]])
-        end = np.array([*(pre[:2] + m["stroke"] * d), h["height"]])
+        pre = np.array([*(touch - m["strike_gap"] * d), h["height"]])
+        end = np.array([*(pre[:2] + stroke_length(m, stroke_time) * d), h["height"]])
         duration = stroke_time
     approach(agent, quat, pre, h["closure"], m, f"move {action}")
     checked_move(agent, end, quat, duration, f"move {action}")
     agent.wait(m["wait"])
 
 
-def strike_duration(world, cfg: dict, obj: dict, agents, heading: float, distance: float) -> float:
-    """Stroke duration that rolls `obj` `distance` m along `heading`, learnt from real test strikes."""
+# -- calibration: how hard to strike or flick -------------------------------------------------------
+@dataclass
+class Calibration:
+    """Roll distances `moved` (headings x controls, m) of test strikes (or flicks) at every control
+    value (stroke duration s, or release speed m/s; increasing, and so is the distance) and heading
+    (rad). `what` names the control for messages.
+
+    The distances are not interpolated sample by sample but fitted by least squares: a lying
+    cylinder's roll-out varies by ~2% from strike to strike, and by up to 9% where PyBullet's
+    cylinder-table contact settles into one of two rolling modes (a tilt of 0.05°, decided by a
+    change of 0.0002 rad in the start yaw), so a single sample can be 1-2.5 cm off its neighbours. The
+    model is a cubic in the square of the control (the roll distance grows about as the release speed
+    squared, its kinetic energy, and a stroke at a fixed acceleration releases at a speed growing with
+    its duration) whose offset and slope vary quadratically with the heading (PyBullet's rolling
+    friction is not quite isotropic): 8 parameters for 35 strikes. Measured on 42 lying-cylinder
+    strikes to 22-30 cm: at most 1.9 cm off the target with the fit, 2.9 cm with interpolation."""
+
+    headings: np.ndarray
+    controls: np.ndarray
+    moved: np.ndarray
+    what: str
+
+    def __post_init__(self) -> None:
+        # strokes beyond the first one that failed to roll further at some heading are dropped (an arm
+        # that saturates would make the inversion ambiguous)
+        keep = 1
+        while keep < len(self.controls) and np.all(self.moved[:, keep] > self.moved[:, keep - 1]):
+            keep += 1
+        self.controls, self.moved = self.controls[:keep], self.moved[:, :keep]
+        self._scale = float(self.controls[-1]) ** 2
+        lo, hi = float(self.headings[0]), float(self.headings[-1])
+        self._mid, self._half = (lo + hi) / 2.0, max((hi - lo) / 2.0, 1e-9)
+        x_degree = max(1, min(3, keep - 2))  # at least one degree of freedom left to average over
+        h_degree = min(2, len(self.headings) - 1)
+        self._terms = [(i, j) for i in range(h_degree + 1) for j in range(x_degree + 1) if i == 0 or j < 2]
+        h, x = np.meshgrid(self.headings, self.controls ** 2, indexing="ij")
+        A = self._basis(h.ravel(), x.ravel())
+        self._coef = np.linalg.lstsq(A, self.moved.ravel(), rcond=None)[0]
+
+    def _basis(self, heading, x) -> np.ndarray:
+        u = (np.asarray(heading, dtype=float) - self._mid) / self._half
+        v = np.asarray(x, dtype=float) / self._scale
+        return np.stack([u ** i * v ** j for i, j in self._terms], axis=-1)
+
+    def curve(self, heading: float) -> tuple[np.ndarray, np.ndarray]:
+        """(controls, fitted distances) at `heading` on a fine grid of the control's square, cut
+        where the fitted distance stops growing."""
+        x = np.linspace(float(self.controls[0]) ** 2, self._scale, 400)
+        at = self._basis(np.full_like(x, heading), x) @ self._coef
+        keep = 1
+        while keep < len(at) and at[keep] > at[keep - 1]:
+            keep += 1
+        return np.sqrt(x[:keep]), at[:keep]
+
+    def reach(self) -> tuple[float, float]:
+        """(m, m): the distance range covered at every heading of the calibrated sector."""
+        ends = [self.curve(h)[1] for h in np.linspace(self.headings[0], self.headings[-1], 25)]
+        return float(max(e[0] for e in ends)), float(min(e[-1] for e in ends))
+
+    def control(self, obj: dict, heading: float, distance: float) -> float:
+        """The control value that moves the object `distance` m along `heading`."""
+        controls, at = self.curve(heading)
+        if not at[0] <= distance <= at[-1]:
+            raise ConfigError(f"move: {obj['name']!r} at {distance:.3f} m and {math.degrees(heading):.1f} deg is beyond its "
+                              f"{self.what} calibration, which reaches {at[0]:.3f}-{at[-1]:.3f} m at that heading")
+        return float(np.interp(distance, at, controls))
+
+
+def calibration(world, cfg: dict, obj: dict, agents, demo: bool) -> Calibration:
+    """The object's strike calibration (robot) or flick calibration (experimenter demos)."""
+    if demo:
+        def flick(body, start, d, v):
+            experimenter(world, cfg, obj, body, start, d, start, v)
+
+        return _calibrated(world, cfg, obj, "flick", cfg["experimenter"]["calibration_speeds"], flick)
 
     def strike(body, start, d, t):
         robot_move(agents(get_agent("xarm7")), cfg, "strike", obj, body, start, d, start, t)
 
-    return _calibrated(world, cfg, obj, "strike", cfg["motion"]["calibration_strokes"], strike, heading, distance)
+    return _calibrated(world, cfg, obj, "strike", cfg["motion"]["calibration_strokes"], strike)
 
 
-def flick_speed(world, cfg: dict, obj: dict, heading: float, distance: float) -> float:
-    """Release speed of the experimenter's flick that rolls `obj` `distance` m, learnt from test flicks."""
-
-    def flick(body, start, d, v):
-        experimenter(world, cfg, obj, body, start, d, start, v)
-
-    return _calibrated(world, cfg, obj, "flick", cfg["experimenter"]["calibration_speeds"], flick, heading, distance)
+def preflight(world, cfg: dict, agents) -> None:
+    """Before a collection touches its store (collect._preflight): the target range is refused here,
+    not after an empty store was created."""
+    check_reach(world, cfg, agents, bool(cfg.get("demos")))
 
 
-def _calibrated(world, cfg: dict, obj: dict, kind: str, controls, trial, heading: float, distance: float) -> float:
-    """The control value (stroke duration or release speed) that moves the object `distance` m along
-    `heading`. Learnt once per process from `trial(body, start, d, control)` at every control value
-    and `calibration_headings` headings spread over the target sector, from the nominal place without
-    noise. Per heading because PyBullet's rolling friction is not quite isotropic: a lying cylinder
-    struck the same way rolls up to 15% further at 15° than at 0°."""
-    key = json.dumps([kind, obj, {k: cfg[k] for k in ("place", "targets", "motion", "hand", "experimenter")}], sort_keys=True)
-    lo, hi = (math.radians(v) for v in cfg["targets"]["heading_deg"])
-    headings = np.linspace(lo, hi, cfg["motion"]["calibration_headings"])
+def check_reach(world, cfg: dict, agents, demo: bool) -> None:
+    """ConfigError unless every rollable object's calibration rolls it over the whole [targets]
+    distance range at every heading of the sector (run before a worker's first rollout: calibrations
+    are cached, so this costs nothing after the first call)."""
+    lo, hi = cfg["targets"]["distance"]
+    for obj in cfg["objects"]:
+        if obj["action"] != "strike":
+            continue
+        cal = calibration(world, cfg, obj, agents, demo)
+        r_lo, r_hi = cal.reach()
+        if lo < r_lo or hi > r_hi:
+            keys = ("[experimenter] calibration_speeds", "m/s") if demo else ("[motion] calibration_strokes", "s")
+            raise ConfigError(
+                f"move: [targets] distance {cfg['targets']['distance']} is beyond what {obj['name']!r} can be sent: its "
+                f"{cal.what} calibration ({keys[0]} {cal.controls[0]:g}-{cal.controls[-1]:g} {keys[1]}) rolls it "
+                f"{r_lo:.3f}-{r_hi:.3f} m over heading_deg {cfg['targets']['heading_deg']}; narrow [targets] distance "
+                f"or widen {keys[0]}")
+
+
+def _calibrated(world, cfg: dict, obj: dict, kind: str, controls, trial) -> Calibration:
+    """Learnt once per process from `trial(body, start, d, control)` at `calibration_headings`
+    headings spread over the target sector, from the nominal place without noise, for increasing
+    control values until one rolls the object past the farthest target (by 10%, at least 3 cm) at every
+    heading: harder strikes are not needed (and a sphere struck that hard would roll off the table).
+    Per heading because PyBullet's rolling friction is not quite isotropic: a lying cylinder struck the
+    same way rolled up to 15% further at 15° than at 0° with rolling friction 0.0015. The key is what
+    the trials depend on: the object's physics (not its name), the motion settings and the sector."""
+    physics = {k: v for k, v in obj.items() if k not in ("name", "split")}
+    key = json.dumps([kind, physics, cfg["targets"]["heading_deg"], cfg["targets"]["distance"][1],
+                      {k: cfg[k] for k in ("place", "motion", "hand", "experimenter")}], sort_keys=True)
     if key not in _calibrations:
-        moved = np.zeros((len(headings), len(controls)))
-        for i, h in enumerate(headings):
-            for j, c in enumerate(controls):
+        lo, hi = (math.radians(v) for v in cfg["targets"]["heading_deg"])
+        headings = np.unique(np.linspace(lo, hi, cfg["motion"]["calibration_headings"]))  # one for a single heading
+        far = cfg["targets"]["distance"][1]
+        enough = far + max(0.03, 0.1 * far)
+        columns = []
+        for c in controls:
+            column = []
+            for h in headings:
                 yaw = h if obj.get("face_target", False) else 0.0
                 body, start = start_state(world, obj, [*cfg["place"]["xy"], rest_height(obj), yaw])
                 trial(body, start, np.array([math.cos(h), math.sin(h)]), float(c))
                 end = np.array(world.p.getBasePositionAndOrientation(body, physicsClientId=world.cid)[0])
-                moved[i, j] = float(np.linalg.norm(end[:2] - start[:2]))
-        _calibrations[key] = moved
-    moved = _calibrations[key]
-    at_heading = np.array([np.interp(heading, headings, moved[:, j]) for j in range(len(controls))])
-    order = np.argsort(at_heading)  # distance grows with speed, shrinks with stroke duration
-    return float(np.interp(distance, at_heading[order], np.asarray(controls, dtype=float)[order]))
+                column.append(float(np.linalg.norm(end[:2] - start[:2])))
+            columns.append(column)
+            if min(column) > enough:
+                break
+        n = len(columns)
+        _calibrations[key] = Calibration(headings, np.asarray(controls[:n], dtype=float), np.array(columns).T, kind)
+    return _calibrations[key]
 
 
 # -- the experimenter (demos) -----------------------------------------------------------------------
