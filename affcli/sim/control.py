@@ -246,10 +246,8 @@ class Agent:
 
     def closure(self) -> float:
         """Measured gripper closure in [0, 1] (mean over driven finger joints)."""
-        st = self.p.getJointStates(self.body, self.grip_idx, physicsClientId=self.world.cid)
-        q = np.array([s[0] for s in st])
         span = self.grip_closed - self.grip_open
-        return float(np.clip(np.mean((q - self.grip_open) / span), 0.0, 1.0))
+        return float(np.clip(np.mean((self._finger_q() - self.grip_open) / span), 0.0, 1.0))
 
     def action_sample(self) -> np.ndarray:
         return np.append(self.arm_q(), self.closure())
