@@ -8,7 +8,9 @@ A run folder (`checkpoints/NAME/`) holds `metrics.jsonl`, `latents/` and checkpo
   optim.safetensors   Adam state tensors (their structure is in meta.json)
 A checkpoint folder is written under a temporary name and renamed into place, then the run's
 `latest` file is replaced (os.replace is atomic): a kill at any moment leaves the previous checkpoint
-intact and `latest` pointing to a complete one. safetensors holds only tensors, so loading a corrupt
+intact and `latest` pointing to a complete one. A run with validation rows also has `best/` (same
+layout, no optimizer state): its lowest validation error so far, which a run folder resolves to
+(query, eval, imitate, transfer), while resuming continues from the newest. safetensors holds only tensors, so loading a corrupt
 or malicious checkpoint can fail, but never execute code.
 """
 
@@ -26,6 +28,7 @@ from affcli.run_record import RunRecord, read_meta, write_meta
 
 KEEP = 2  # checkpoint folders kept per run (the newest ones)
 LATEST = "latest"
+BEST = "best"  # the checkpoint with the lowest validation error (train.fit); what a run folder means
 
 
 @dataclass
@@ -44,12 +47,14 @@ class Checkpoint:
         return self.record.step
 
 
-def save(run_dir: Path, record: RunRecord, model: torch.nn.Module, optimizer: torch.optim.Optimizer | None) -> Path:
-    """Write checkpoint folder ckpt-STEP atomically into run_dir; returns its path."""
+def save(run_dir: Path, record: RunRecord, model: torch.nn.Module, optimizer: torch.optim.Optimizer | None,
+         best: bool = False) -> Path:
+    """Write checkpoint folder ckpt-STEP atomically into run_dir; returns its path. best: write the
+    run's `best` folder instead (weights only: it is for use, a run resumes from its newest ckpt)."""
     from safetensors.torch import save_file
 
     run_dir.mkdir(parents=True, exist_ok=True)
-    name = f"ckpt-{record.step:08d}"
+    name = BEST if best else f"ckpt-{record.step:08d}"
     tmp = run_dir / f".{name}.tmp-{os.getpid()}"
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir()
@@ -65,6 +70,13 @@ def save(run_dir: Path, record: RunRecord, model: torch.nn.Module, optimizer: to
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     final = run_dir / name
+    if best and final.exists():  # set the old best aside first, so that a kill leaves one complete
+        aside = run_dir / f".{BEST}.old-{os.getpid()}"
+        shutil.rmtree(aside, ignore_errors=True)
+        os.rename(final, aside)
+        os.rename(tmp, final)
+        shutil.rmtree(aside, ignore_errors=True)
+        return final
     if final.exists():  # a resumed run reached the same step again: replace it as a whole
         shutil.rmtree(final)
     os.rename(tmp, final)
@@ -75,8 +87,10 @@ def save(run_dir: Path, record: RunRecord, model: torch.nn.Module, optimizer: to
     return final
 
 
-def resolve(path: Path) -> Path:
-    """The checkpoint folder a user means: a checkpoint folder itself, or a run folder's latest."""
+def resolve(path: Path, newest: bool = False) -> Path:
+    """The checkpoint folder a user means: a checkpoint folder itself, or of a run folder its `best`
+    (lowest validation error) when it has one, else its latest. newest: the latest in any case
+    (resuming, and checking how far a run got)."""
     path = Path(path)
     if (path / "meta.json").is_file():
         return path
@@ -84,6 +98,8 @@ def resolve(path: Path) -> Path:
         raise InputError(f"checkpoint {path} does not exist")
     if not path.is_dir():
         raise InputError(f"checkpoint {path} is not a folder (give a run folder such as checkpoints/NAME)")
+    if not newest and (path / BEST / "meta.json").is_file():
+        return path / BEST
     latest = path / LATEST
     if latest.is_file():
         cand = path / latest.read_text().strip()
@@ -111,12 +127,12 @@ def newest_run(root: Path = Path("checkpoints"), scenario: str | None = None) ->
     return max(found)[1]
 
 
-def load(path: Path, with_optim: bool = False) -> Checkpoint:
-    """Read a checkpoint (folder or run folder); InputError if anything in it is corrupt."""
+def load(path: Path, with_optim: bool = False, newest: bool = False) -> Checkpoint:
+    """Read a checkpoint (folder or run folder, see resolve); InputError if anything in it is corrupt."""
     from safetensors import SafetensorError
     from safetensors.torch import load_file
 
-    folder = resolve(path)
+    folder = resolve(path, newest)
     record, structure = read_meta(folder)
     try:
         weights = load_file(str(folder / "model.safetensors"))

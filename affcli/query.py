@@ -14,7 +14,7 @@ learnt metric depth at one resolution and resampling edges would invent depths).
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -35,6 +35,10 @@ class ChannelResult:
     mean_std: float  # mean predicted std, physical units
     mean_std_norm: float  # mean predicted std in normalised units (what `ambiguous` compares)
     threshold: float | None  # ambiguity threshold in normalised units (from the checkpoint)
+    # a model with modes > 1: every alternative's gate weight (K,) and mean (K, ...) (same units as
+    # `mean`, which is the most probable of them); empty for a one-Gaussian model
+    mode_weights: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    mode_means: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     @property
     def ambiguous(self) -> bool:
@@ -56,7 +60,9 @@ class Prediction:
             "checkpoint": self.checkpoint, "given": self.given, "wanted": list(self.outputs),
             "weights": self.weights,
             "outputs": {c: {"shape": list(r.mean.shape), "mean_std": r.mean_std, "mean_std_normalised": r.mean_std_norm,
-                            "ambiguity_threshold": r.threshold, "ambiguous": r.ambiguous} for c, r in self.outputs.items()},
+                            "ambiguity_threshold": r.threshold, "ambiguous": r.ambiguous,
+                            **({"mode_weights": r.mode_weights.tolist()} if len(r.mode_weights) else {})}
+                        for c, r in self.outputs.items()},
         }
 
     def save(self, out: Path) -> list[Path]:
@@ -67,6 +73,9 @@ class Prediction:
             write_npy(out / f"{c}.npy", r.mean)
             write_npy(out / f"{c}_std.npy", r.std)
             written += [out / f"{c}.npy", out / f"{c}_std.npy"]
+            for k, m in enumerate(r.mode_means):  # the alternatives, most probable first
+                write_npy(out / f"{c}_mode{k}.npy", m)
+                written.append(out / f"{c}_mode{k}.npy")
             if c == "object":
                 write_image_png(out / "object.png", r.mean)
                 written.append(out / "object.png")
@@ -167,7 +176,8 @@ class Predictor:
                 image[b, 0] = torch.from_numpy(self.norm.norm("object", g["object"][..., None])[..., 0])
         grid = torch.linspace(0.0, 1.0, int(T)).view(1, -1, 1).expand(B, -1, -1) if T > 1 else torch.ones(B, 1, 1)
         latent = self.model.encode(image, obs_t, obs_y, obs_mask, torch.from_numpy(w))
-        pred = self.model.decode(latent, {c: grid for c in self.channels.traj}, want)
+        modes = self.model.decode_modes(latent, {c: grid for c in self.channels.traj}, want)
+        pred = {c: m.point() for c, m in modes.items()}
         results = []
         for b, g in enumerate(checked):
             outputs = {}
@@ -179,7 +189,15 @@ class Predictor:
                 mean, std = self.norm.denorm(c, mean), self.norm.denorm_std(c, std)
                 if c == "object":
                     mean, std = mean[..., 0], std[..., 0]
-                outputs[c] = ChannelResult(mean, std, float(std.mean()), std_norm, self.thresholds.get(c))
+                res = ChannelResult(mean, std, float(std.mean()), std_norm, self.thresholds.get(c))
+                if modes[c].mean.shape[1] > 1:
+                    gate = modes[c].weight[b].numpy()
+                    order = np.argsort(-gate, kind="stable")
+                    alt = modes[c].mean[b].numpy()[order]  # (K, n, d) or (K, 1, H, W)
+                    res.mode_weights = gate[order]
+                    res.mode_means = (self.norm.denorm(c, alt.transpose(0, 2, 3, 1))[..., 0] if c == "object"
+                                      else self.norm.denorm(c, alt))
+                outputs[c] = res
             weights_used = {n: float(w[b, i]) for i, n in enumerate(self.names) if w[b, i] > 0}
             results.append(Prediction(list(g), weights_used, outputs, str(self.path)))
         return results

@@ -40,7 +40,12 @@ CONTAINER_KEYS = ("format", "format_version", "saved", "optim_structure")
 
 RECORD_KEYS = {"schema_version", "model_kind", "model", "train", "channels", "norm", "scenario", "dataset",
                "sources", "eval_sets", "objects", "outcomes", "step", "parent", "baseline", "knn_size", "rng",
-               "ambiguity", "demo", "replay_ratio"}
+               "ambiguity", "demo", "replay_ratio", "val_score"}
+
+# train settings added after runs were first recorded, at the value that reproduces such a run (a
+# record without them was trained without validation, final-point observations, or images of
+# other rollouts; resumed, it must go on as it began)
+LEGACY_TRAIN = {"final_obs_prob": 0.0, "val_every": 0, "image_of_object": False}
 
 
 @dataclass
@@ -64,6 +69,7 @@ class RunRecord:
     ambiguity: dict[str, float] = field(default_factory=dict)  # channel -> std threshold (normalised)
     demo: DataSource | None = None  # transfer: the new demonstration
     replay_ratio: float | None = None  # transfer: share of each batch replayed from old data
+    val_score: float | None = None  # Evaluator.selection_score of these weights (runs with validation rows)
 
     # -- views ---------------------------------------------------------------------------------------
     @property
@@ -94,7 +100,7 @@ class RunRecord:
         }
         if self.baseline is not None:
             out["baseline"] = to_json(self.baseline)
-        for key in ("knn_size", "rng", "replay_ratio"):
+        for key in ("knn_size", "rng", "replay_ratio", "val_score"):
             if getattr(self, key) is not None:
                 out[key] = getattr(self, key)
         if self.ambiguity:
@@ -127,7 +133,7 @@ class RunRecord:
             record = cls(
                 model_kind=kind,
                 model=from_dict(ModelConfig, obj["model"], f"{where}: model config").validate(),
-                train=from_dict(TrainConfig, obj["train"], f"{where}: train config").validate(),
+                train=from_dict(TrainConfig, {**LEGACY_TRAIN, **obj["train"]}, f"{where}: train config").validate(),
                 channels=Channels.from_json(obj["channels"]),
                 norm=Normalizer.from_json(obj["norm"]),
                 scenario=str(obj["scenario"]),
@@ -144,6 +150,7 @@ class RunRecord:
                 ambiguity={str(k): float(v) for k, v in obj.get("ambiguity", {}).items()},
                 demo=DataSource.from_json(obj["demo"]) if obj.get("demo") else None,
                 replay_ratio=None if obj.get("replay_ratio") is None else float(obj["replay_ratio"]),
+                val_score=None if obj.get("val_score") is None else float(obj["val_score"]),
             )
         except InputError:
             raise

@@ -115,7 +115,16 @@ def new_record(dataset: Path, mcfg: ModelConfig, tcfg: TrainConfig, kind: str = 
         raise InputError(f"dataset {dataset} has no training rollouts (every object is in the test split"
                          + (" or not among --objects)" if objects else ")"))
     src = DataSource.of(ro, chosen)
-    eval_sets = {"train": src.with_rows("train")}
+    fit = "train"
+    if tcfg.val_every:  # carve validation rows for checkpoint selection, when the split has enough
+        carved = replace(src, val_every=tcfg.val_every)
+        val_rows = ro.val_mask(tcfg.val_every) & train_mask
+        if val_rows.any() and (train_mask & ~val_rows).any():
+            src, fit = carved, "fit"
+            train_rows = np.flatnonzero(train_mask & ~val_rows)
+    eval_sets = {"train": src.with_rows(fit)}
+    if fit == "fit":
+        eval_sets["val"] = src.with_rows("val")
     if (~ro.train_mask()).any():
         eval_sets["test"] = src.with_rows("test")
     # a copy (the caller keeps its config); a baseline has no blended latent to dump
@@ -124,7 +133,7 @@ def new_record(dataset: Path, mcfg: ModelConfig, tcfg: TrainConfig, kind: str = 
     norm = Normalizer.from_json(Normalizer.fit(ro, train_rows).to_json())
     return RunRecord(
         model_kind=kind, model=mcfg, train=tcfg, channels=channels, norm=norm, scenario=ro.manifest["scenario"],
-        dataset=src, sources=[src.with_rows("train", 1.0)], eval_sets=eval_sets,
+        dataset=src, sources=[src.with_rows(fit, 1.0)], eval_sets=eval_sets,
         objects=[o["name"] for o in ro.manifest["objects"]], outcomes=list(ro.manifest["outcomes"]),
         baseline=(baseline or BaselineConfig()).validate() if kind == CONCAT else None,
     )
@@ -137,6 +146,7 @@ def fit(s: Session, run_dir: Path, progress: bool = True) -> Path:
     _trim_logs(run_dir, s.step)
     metrics = open(run_dir / "metrics.jsonl", "a")
     last = None
+    best = _best_score(run_dir)
     t0 = time.perf_counter()
     saved_at = time.monotonic()
     with _progress(progress, s.step, tcfg.steps) as bar, _DeferredInterrupt() as interrupt:
@@ -146,7 +156,8 @@ def fit(s: Session, run_dir: Path, progress: bool = True) -> Path:
             _save_latents(s, run_dir)  # the initial latents: where the PCA figure's trajectories start
         while s.step < tcfg.steps:
             batch = s.sampler.draw(s.rng, tcfg.batch_size, tcfg.max_obs, tcfg.n_targets, tcfg.keep_prob,
-                                   full=s.model.full_trajectories).to(s.device)
+                                   full=s.model.full_trajectories, final_obs_prob=tcfg.final_obs_prob,
+                                   image_of_object=tcfg.image_of_object).to(s.device)
             loss, per = s.model.loss(batch)
             s.optimizer.zero_grad(set_to_none=True)
             loss.backward()
@@ -156,9 +167,14 @@ def fit(s: Session, run_dir: Path, progress: bool = True) -> Path:
             if s.step % tcfg.eval_every == 0 or done:
                 s.model.eval()
                 rms = s.evaluator.errors(s.model, s.device)
-                s.model.train()
                 rec = {"step": s.step, "loss": loss.item(), "nll": {k: float(v) for k, v in per.items()},
                        "rms": rms, "elapsed_s": round(time.perf_counter() - t0, 2)}
+                if "val" in s.evaluator.names:  # checkpoint selection on the validation rows
+                    rec["val_score"] = score = s.evaluator.selection_score(s.model, s.device)
+                    if score < best:
+                        save_session(s, run_dir, val_score=score)
+                        best = score
+                s.model.train()
                 metrics.write(json.dumps(rec) + "\n")
                 metrics.flush()
                 bar.update(task, info=_summary(rms))
@@ -178,7 +194,7 @@ def fit(s: Session, run_dir: Path, progress: bool = True) -> Path:
                 print(f"affcli: saved {last} (step {s.step})", file=sys.stderr)
                 raise KeyboardInterrupt
     metrics.close()
-    return last if last is not None else checkpoint.resolve(run_dir)
+    return last if last is not None else checkpoint.resolve(run_dir, newest=True)
 
 
 class _DeferredInterrupt:
@@ -210,12 +226,24 @@ def index_only(s: Session, run_dir: Path) -> Path:
     return save_session(s, run_dir)
 
 
-def save_session(s: Session, run_dir: Path) -> Path:
+def save_session(s: Session, run_dir: Path, val_score: float | None = None) -> Path:
+    """A checkpoint of the session; with val_score, the run's `best` one (no optimizer state)."""
     s.model.eval()
-    record = s.record.copy(step=s.step, rng=s.rng.bit_generator.state,
+    record = s.record.copy(step=s.step, rng=s.rng.bit_generator.state, val_score=val_score,
                            ambiguity=ambiguity_thresholds(s.model, s.evaluator, s.device))
     s.model.train()
+    if val_score is not None:
+        return checkpoint.save(run_dir, record, s.model, None, best=True)
     return checkpoint.save(run_dir, record, s.model, s.optimizer)
+
+
+def _best_score(run_dir: Path) -> float:
+    """The validation score of the run's `best` checkpoint (inf when it has none yet)."""
+    try:
+        score = checkpoint.load_record(run_dir / checkpoint.BEST).val_score
+    except InputError:
+        return float("inf")
+    return float("inf") if score is None else score
 
 
 def _save_latents(s: Session, run_dir: Path) -> None:
@@ -267,7 +295,7 @@ def _progress(enabled: bool, start: int, total: int):
 # What a run folder holds (written by fit/save_session/checkpoint.save): only these may be deleted
 # by --overwrite; a folder with anything else in it is not ours to empty.
 RUN_ENTRIES = ("metrics.jsonl", "latents", checkpoint.LATEST, "ckpt-*", ".ckpt-*.tmp-*", ".metrics.jsonl.tmp",
-               f".{checkpoint.LATEST}.tmp-*")
+               f".{checkpoint.LATEST}.tmp-*", checkpoint.BEST, f".{checkpoint.BEST}.tmp-*", f".{checkpoint.BEST}.old-*")
 
 
 def foreign_entries(out: Path) -> list[str]:
@@ -286,7 +314,7 @@ def check_run_dir(out: Path, resume: bool, overwrite: bool) -> tuple[checkpoint.
         raise InputError(f"--out {out} is not empty and is not an affcli run folder (it holds {', '.join(foreign[:3])}"
                          f"{', …' if len(foreign) > 3 else ''}); choose another --out")
     if resume and any(out.glob("ckpt-*/meta.json")):
-        return checkpoint.load(out, with_optim=True), False
+        return checkpoint.load(out, with_optim=True, newest=True), False
     if out.exists() and any(out.iterdir()) and not resume:
         if not overwrite:
             raise InputError(f"{out} already holds a run; use --resume to continue it or --overwrite to replace it")

@@ -50,21 +50,8 @@ def replay(robot: Path) -> dict:
 
 
 def nearest(robot: Path, demos_path: Path) -> dict:
-    ro = load_rollouts(robot)
-    train = np.flatnonzero(ro.train_mask())
-    demos, cfg = im.load_demos(demos_path)
-    names = [ro.manifest["objects"][c]["name"] for c in ro.object]
-    final = ro.effect[:, -1, :2]
-    err = []
-    with World() as world:
-        agents = AgentFactory(world)
-        for d in demos:
-            same = train[np.array([names[i] == d.object for i in train])]
-            best = same[np.argmin(np.linalg.norm(final[same] - d.effect[-1, :2], axis=1))]
-            q = ro.joints[im.AGENT][best].astype(float)
-            ex = im.run_execution(world, agents, d, q, im.playback_duration(q, cfg))
-            err.append(np.linalg.norm(ex.final[:2] - (ex.start + d.effect[-1])[:2]))
-    return _per_object([d.object for d in demos], np.array(err))
+    out = im.imitate(im.ImitateConfig(demo=demos_path, all=True, nearest_rollout=robot))
+    return _per_object([r.object for r in out.results], np.array([r.error for r in out.results]))
 
 
 def model_rms(robot: Path, ckpt: Path) -> dict:

@@ -47,3 +47,47 @@ def test_ur10_without_its_input_is_ambiguous(tmp_path):
     assert std_without >= 3 * std_given, (std_without, std_given)
     assert np.mean([r.ambiguous for r in without]) >= 0.9
     assert np.mean([r.ambiguous for r in given]) <= 0.1
+
+
+def test_two_modes_give_the_two_ur10_pushes_where_one_gaussian_blurs_them(tmp_path):
+    """modes = 2 (cnmp.Modes): without UR10 input its action has two answers (palm push, finger
+    push). The mixture must give both as sharp alternatives, each near one of the recorded pushes,
+    where the one-Gaussian model gives their blurred mean with a wide std; and the ambiguity flag
+    must still fire (the point prediction's std counts the other alternative's distance)."""
+    from affcli import query
+    from affcli.data.tuples import load_rollouts
+
+    data = tmp_path / "roll.zarr"
+    run_cli("collect", "roll", "-k", "2", "--objects", "sphere", "--objects", "cuboid", "--out", str(data), "-q", check_rc=0)
+    preds = {}
+    for modes in (1, 2):
+        (tmp_path / f"cfg{modes}.toml").write_text(CONFIG.replace("[train]", f"modes = {modes}\n[train]"))
+        run_cli("train", str(data), "--out", str(tmp_path / f"run{modes}"), "--config", str(tmp_path / f"cfg{modes}.toml"),
+                "-q", check_rc=0)
+        preds[modes] = query.load(tmp_path / f"run{modes}")
+    ro = load_rollouts(data)
+    ur10 = ro.agents.index("ur10")
+    action = ro.action  # which of the UR10's two pushes a rollout is
+    rows = np.flatnonzero(ro.agent == ur10)
+    near_one, near_mix, sep, w_min, flagged = [], [], [], [], []
+    for i in rows:
+        # the recorded UR10 pushes of this tuple (same object and direction), one per push kind
+        same = rows[(ro.object[rows] == ro.object[i]) & (ro.extras["direction"][rows, 0] == ro.extras["direction"][i, 0])]
+        kinds = [ro.joints["ur10"][same[action[same] == a]].mean(axis=0) for a in np.unique(action[same])]
+        if len(kinds) < 2:
+            continue
+        given = {"object": ro.depth[i], "effect": ro.effect[i]}
+        one = preds[1].predict(given, want=["ur10"])["ur10"]
+        mix = preds[2].predict(given, want=["ur10"])["ur10"]
+        rms = lambda a, b: float(np.sqrt(np.mean((a - b) ** 2)))  # noqa: E731
+        near_one.append(min(rms(one.mean, k) for k in kinds))
+        near_mix.append(np.mean([min(rms(m, k) for m in mix.mode_means) for k in kinds]))  # each push found
+        sep.append(rms(*mix.mode_means))
+        w_min.append(mix.mode_weights.min())
+        flagged.append(mix.ambiguous)
+    assert len(sep) >= 4
+    # both pushes are found by one alternative each, much closer than the one Gaussian's mean gets to either
+    assert np.mean(near_mix) < 0.5 * np.mean(near_one), (np.mean(near_mix), np.mean(near_one))
+    assert np.mean(sep) > 3 * np.mean(near_mix), (np.mean(sep), np.mean(near_mix))
+    assert np.mean(w_min) > 0.15, w_min  # neither alternative is starved: the gate keeps both open
+    assert np.mean(flagged) >= 0.9

@@ -193,3 +193,29 @@ def test_bad_input_exits_2(move_run, small_insert, tmp_path):
     (tmp_path / "t.toml").write_text(TINY)
     run_cli("train", str(small_insert), "--out", str(other), "--config", str(tmp_path / "t.toml"), "--steps", "10", "-q", check_rc=0)
     assert "no xarm7 channel" in _fails_cleanly("imitate", "-c", str(other), "--demo", str(demos))
+
+
+def test_nearest_rollout_replays_the_retrieved_recording(move_run, tmp_path):
+    """The retrieval baseline (`--nearest-rollout`): each demo is answered by the recorded action of
+    the training rollout of its object with the nearest final displacement, executed like a model's."""
+    from affcli.data.tuples import load_rollouts
+    from affcli.imitation import load_demos
+    from affcli.imitation.retrieve import retrieve
+
+    robot, demos, _ = move_run
+    out = tmp_path / "nearest"
+    run_cli("imitate", "--nearest-rollout", str(robot), "--demo", str(demos), "--all", "--out", str(out), "-q", check_rc=0)
+    res = json.loads((out / "imitation.json").read_text())
+    assert all(r["executed"] and not r["refused"] for r in res["results"])
+    assert "nearest training rollout" in res["checkpoint"]
+    ro = load_rollouts(robot)
+    names = np.array([o["name"] for o in ro.manifest["objects"]])[ro.object]
+    chosen, cfg = load_demos(demos)
+    for d, g in zip(chosen, retrieve(robot, chosen, cfg)):
+        rows = np.flatnonzero(ro.train_mask() & (names == d.object))
+        best = rows[np.argmin(np.linalg.norm(ro.effect[rows, -1, :2] - d.effect[-1, :2], axis=1))]
+        assert np.array_equal(g.action, ro.joints["xarm7"][best])
+    for args in (["--nearest-rollout", str(robot), "--object", "x.npy", "--effect", "y.npz"],
+                 ["--nearest-rollout", str(robot), "-c", "somewhere", "--demo", str(demos)]):
+        proc = run_cli("imitate", *args)
+        assert proc.returncode == 2 and proc.stderr.count("affcli: error:") == 1 and "Traceback" not in proc.stderr

@@ -78,8 +78,24 @@ def test_move_held_out_rule_comes_from_the_dataset_config():
     assert move.held_out(_ctx({"config": {"targets": {"holdout_every": 3}}})) == "per-row split (move: every 3rd target)"
     assert move.held_out(_ctx({"config": {"targets": {"holdout_every": 0}}})) == "per-row split (move: no target held out)"
     assert move.held_out(_ctx({})) == "per-row split (move: every 5th target)"  # the shipped move.toml
-    [section] = move.sections(_ctx())
-    assert isinstance(section, Section) and "../move.md" in section.lines[0] and not section.data and not section.claims
+
+
+def test_move_imitation_section_compares_every_seed_with_retrieval():
+    from affcli.report.scenarios.move import imitation_markdown
+
+    def table(push: float, strike: float) -> list[dict]:
+        rows = [("all non-rollable", push), ("all rollable", strike), ("all", (push + strike) / 2)]
+        return [{"object": n, "success_rate": v, "refused": 1, "n": 200} for n, v in rows]
+
+    section = imitation_markdown([table(0.9, 0.9), table(0.95, 0.92)], table(0.8, 0.7), Path("demos.zarr"))
+    assert section.data["imitation"]["all rollable"] == {"ours": [0.9, 0.92], "refused": [1, 1], "nearest": 0.7}
+    [(claim, holds, numbers)] = section.claims
+    assert holds and "all rollable: 91 % (nearest 70 %)" in numbers
+    assert any(line.startswith("| all rollable | 91.0 ± 1.0 % | 90 %, 92 % | 1, 1 | 70 % |") for line in section.lines)
+    [(_, holds, _)] = imitation_markdown([table(0.9, 0.5)], table(0.8, 0.7), Path("d")).claims
+    assert not holds  # strikes below 90 %
+    [(_, holds, _)] = imitation_markdown([table(0.95, 0.95)], table(0.99, 0.99), Path("d")).claims
+    assert not holds  # above 90 % but below retrieval
 
 
 def _cell(v):

@@ -33,6 +33,8 @@ def collect(
         overrides["directions"] = list(directions)
     if demos:
         overrides["demos"] = True
+        if rollouts_per_object is not None:  # -k counts what is collected: here the demos
+            overrides["demos_per_object"] = rollouts_per_object
     cc = CollectConfig(
         scenario=scenario, out=out, seed=seed, workers=workers, rollouts_per_object=rollouts_per_object,
         config_path=config, overwrite=overwrite, objects=objects or None, agents=agents or None,

@@ -28,6 +28,7 @@ def imitate(
     export_rate: Optional[float] = typer.Option(None, "--export-rate", help="Also write OUT/xarm7_joints.csv: joint angles (rad) at this rate (Hz) for a real xArm."),
     as_json: bool = typer.Option(False, "--json", help="Print the results as JSON on stdout."),
     seed: int = typer.Option(0, "--seed", min=0, max=2**32 - 1, help="Seed (prediction and physics are deterministic; it seeds torch)."),
+    nearest_rollout: Optional[Path] = typer.Option(None, "--nearest-rollout", help="Instead of the model: replay the recorded action of this robot store's training rollout of the same object with the nearest final displacement (the retrieval baseline)."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
 ) -> None:
     import json
@@ -36,9 +37,9 @@ def imitate(
     from affcli.imitation import ImitateConfig, imitate as run
 
     ic = ImitateConfig(checkpoint, demo, index, all_, object_, effect, execute, force, threshold / 100.0,
-                       effect_points, video, video_fps, out, export_rate, seed)
+                       effect_points, video, video_fps, out, export_rate, seed, nearest_rollout)
     outcome = _with_progress(run, ic) if all_ and not quiet else run(ic)
-    if checkpoint is None:
+    if checkpoint is None and nearest_rollout is None:
         print(f"affcli: used checkpoint {outcome.checkpoint}", file=sys.stderr)
     if as_json:
         print(json.dumps(outcome.to_json(), indent=1))

@@ -38,15 +38,18 @@ class Sampler:
             raise InputError("no tuples to sample from")
 
     def draw(self, rng: np.random.Generator, batch_size: int, max_obs: int, n_targets: int, keep_prob: float,
-             full: bool = False) -> Batch:
+             full: bool = False, final_obs_prob: float = 0.0, image_of_object: bool = False) -> Batch:
         """A training batch: random tuples, random channel subsets, random convex blending weights.
+        final_obs_prob: the share of trajectory channels observed at their final point (t = 1) only.
+        image_of_object: the object image comes from a random rollout of the anchor's object, not
+        from the anchor itself (see _Prepared.gather).
         full: the observations are the whole time grid in order (the next-step baselines read
         given channels step by step); the random stream is the same either way."""
         parts = []
         for (src, _), b in zip(self.sources, _split_counts(batch_size, [w for _, w in self.sources])):
             if b:
                 tup = rng.integers(src.n, size=b)
-                parts.append(src.gather(tup, rng))
+                parts.append(src.gather(tup, rng, image_of_object))
         rows, present = _concat(parts)
         B, C = present.shape
         keep = drop_channels(present, keep_prob, rng)
@@ -54,6 +57,10 @@ class Sampler:
         n_obs = rng.integers(1, max_obs + 1, size=(B, C))
         obs_idx = rng.integers(self.channels.T, size=(B, C, max_obs))
         tgt_idx = rng.integers(self.channels.T, size=(B, C, n_targets))
+        if final_obs_prob > 0:  # drawn only then: a run without it keeps the random stream it always had
+            final = rng.random((B, C)) < final_obs_prob  # (B, C)
+            n_obs = np.where(final, 1, n_obs)
+            obs_idx[..., 0] = np.where(final, self.channels.T - 1, obs_idx[..., 0])
         if full:
             T = self.channels.T
             obs_idx = np.broadcast_to(np.arange(T), (B, C, T))
@@ -126,12 +133,31 @@ class _Prepared:
         self.agent_names = [a for a, _ in channels.agents]
         self.dofs, self.T = dict(channels.agents), channels.T
         self.flat, self.flat_counts = ts.all_members
+        # rows of the set by object: (n_objects, max) -1 padded, and counts (image_of_object)
+        rows = np.unique(self.flat[self.flat >= 0])
+        obj = ro.object[rows]
+        self.obj_counts = np.bincount(obj, minlength=len(ro.manifest["objects"]))
+        self.obj_rows = np.full((len(self.obj_counts), max(1, self.obj_counts.max())), -1, np.int64)
+        for o in np.unique(obj):
+            self.obj_rows[o, :self.obj_counts[o]] = rows[obj == o]
+        self.object = ro.object
 
-    def gather(self, tup: np.ndarray, rng: np.random.Generator) -> tuple[dict[str, np.ndarray], np.ndarray]:
-        """Rows of every channel for tuples `tup` (B,): (channel -> (B, ...) arrays, present (B, C))."""
+    def gather(self, tup: np.ndarray, rng: np.random.Generator,
+               image_of_object: bool = False) -> tuple[dict[str, np.ndarray], np.ndarray]:
+        """Rows of every channel for tuples `tup` (B,): (channel -> (B, ...) arrays, present (B, C)).
+
+        image_of_object: the image is that of a random rollout of the anchor's object (in this set),
+        drawn independently of the anchor. Every rollout's image shows its own start-pose noise, so
+        where a tuple is a single rollout (move) the anchor's own image names the rollout, and the
+        model learns each training action from the image alone and ignores the effect (move: given
+        the image only, 0.011 rad on training rollouts, 0.084 on held-out ones)."""
         B = len(tup)
         anchor = self.flat[tup, (rng.random(B) * self.flat_counts[tup]).astype(np.int64)]
-        rows = {"object": self.depth[anchor], "effect": self.traj["effect"][anchor]}
+        image_row = anchor
+        if image_of_object:  # drawn only then: runs without it keep their random stream
+            o = self.object[anchor]
+            image_row = self.obj_rows[o, (rng.random(B) * self.obj_counts[o]).astype(np.int64)]
+        rows = {"object": self.depth[image_row], "effect": self.traj["effect"][anchor]}
         present = [np.ones(B, bool), np.ones(B, bool)]
         for a, code in zip(self.agent_names, self.agent_code):
             u = rng.random(B)  # drawn for every agent, present or not, so the stream is layout-independent

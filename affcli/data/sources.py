@@ -13,7 +13,7 @@ import numpy as np
 from affcli.data.tuples import Rollouts, TupleSet, build_tuples, load_rollouts
 from affcli.errors import InputError
 
-ROWS = ("train", "test", "all")
+ROWS = ("train", "test", "all", "fit", "val")  # fit = train minus val (Rollouts.val_mask)
 
 
 def dataset_hash(ro: Rollouts) -> str:
@@ -26,13 +26,16 @@ def dataset_hash(ro: Rollouts) -> str:
 class DataSource:
     """Rows of one dataset store: its training split, its held-out split or all of it, checked
     against the manifest hash it had when the run started; `objects` (indices) restricts the
-    training rows to a subset of objects; `weight` is its share of each training batch."""
+    training rows to a subset of objects; `weight` is its share of each training batch. Rows "val" are the
+    validation rows carved from the training split (Rollouts.val_mask, every `val_every`-th rollout
+    of a group) and "fit" the training rows without them."""
 
     path: str
     hash: str | None = None
     rows: str | None = None  # train | test | all; None for the run's dataset entry
     weight: float | None = None  # training sources only
     objects: list[int] | None = None
+    val_every: int = 0  # rows "fit" / "val": the validation carve (0: no validation rows)
 
     def to_json(self) -> dict[str, Any]:
         out: dict[str, Any] = {"path": self.path, "hash": self.hash}
@@ -41,6 +44,8 @@ class DataSource:
         if self.weight is not None:
             out["weight"] = self.weight
         out["objects"] = self.objects
+        if self.val_every:
+            out["val_every"] = self.val_every
         return out
 
     @classmethod
@@ -51,7 +56,7 @@ class DataSource:
         objects = obj.get("objects")
         return cls(str(obj["path"]), obj.get("hash"), rows,
                    None if obj.get("weight") is None else float(obj["weight"]),
-                   None if objects is None else [int(o) for o in objects])
+                   None if objects is None else [int(o) for o in objects], int(obj.get("val_every", 0)))
 
     def with_rows(self, rows: str, weight: float | None = None) -> DataSource:
         return replace(self, rows=rows, weight=weight)
@@ -79,8 +84,10 @@ def source_tuples(src: DataSource, cache: dict, strict: bool = True) -> TupleSet
         print(f"affcli: warning: dataset {src.path} changed since the run was trained (manifest hash differs); "
               "using it as it is now", file=sys.stderr)
     rows = src.rows or "train"
-    mask = {"train": ro.train_mask(), "test": ~ro.train_mask(), "all": np.ones(ro.n, bool)}[rows]
-    if rows == "train" and src.objects is not None:
+    train = ro.train_mask()
+    val = ro.val_mask(src.val_every)
+    mask = {"train": train, "test": ~train, "all": np.ones(ro.n, bool), "fit": train & ~val, "val": val}[rows]
+    if rows in ("train", "fit", "val") and src.objects is not None:
         mask = mask & np.isin(ro.object, src.objects)
     picked = np.flatnonzero(mask)
     if picked.size == 0:

@@ -48,6 +48,31 @@ class Rollouts:
             mask &= self.extras["split"].reshape(self.n) == 0
         return mask
 
+    def val_mask(self, every: int) -> np.ndarray:
+        """(N,) bool: the validation rows carved from the training split for checkpoint selection
+        (never the held-out objects). Training rows are grouped by object, agent and the tuple keys
+        other than "rollout"; within each group, in row order, every `every`-th row (the every-th,
+        2·every-th, ...) is validation. A group of fewer than `every` rows gives none, so a tuple never
+        loses an agent it has only a few rollouts of; a scenario whose tuples are single rollouts
+        (move) gives up every `every`-th rollout of each object (unseen targets of seen objects).
+        every = 0: no validation rows."""
+        mask = np.zeros(self.n, bool)
+        if every <= 0:
+            return mask
+        rows = np.flatnonzero(self.train_mask())
+        keys = [k for k in tuple_keys(self) if k not in ("rollout", "object")]
+        cols = [self.object[rows], self.agent[rows]]
+        cols += [key_column(self, k, rows) for k in keys]
+        _, group = np.unique(np.stack(cols, axis=1), axis=0, return_inverse=True)
+        group = group.reshape(-1)
+        rank = np.zeros(len(rows), np.int64)  # position of each row within its group, in row order
+        seen: dict[int, int] = {}
+        for i, g in enumerate(group):  # once per run, not in the training loop
+            rank[i] = seen.get(int(g), 0)
+            seen[int(g)] = rank[i] + 1
+        mask[rows[rank % every == every - 1]] = True
+        return mask
+
 
 def load_rollouts(path: str | Path) -> Rollouts:
     """Read a complete dataset store into memory (StoreError if it is missing, unfinished or corrupt)."""
@@ -125,21 +150,23 @@ def tuple_keys(ro: Rollouts) -> list[str]:
     return keys
 
 
+def key_column(ro: Rollouts, key: str, rows: np.ndarray) -> np.ndarray:
+    """(len(rows),) int values of one tuple key: the row index ("rollout"), a row array, or the
+    first value of a scenario extra, rounded (extras are stored as floats)."""
+    if key == "rollout":
+        return rows
+    if key in ROW_KEYS:
+        return getattr(ro, key)[rows]
+    return np.round(ro.extras[key][rows].reshape(len(rows), -1)[:, 0]).astype(np.int64)
+
+
 def build_tuples(ro: Rollouts, rows: np.ndarray | None = None) -> TupleSet:
     """Group the given rows (default: all) into tuples by the manifest's `tuple_by` keys."""
     rows = np.arange(ro.n) if rows is None else np.asarray(rows, np.int64)
     if rows.size == 0:
         raise InputError(f"{ro.path}: no rollouts to build tuples from (empty split?)")
     keys = tuple_keys(ro)
-    columns = []
-    for k in keys:
-        if k == "rollout":
-            columns.append(rows)
-        elif k in ROW_KEYS:
-            columns.append(getattr(ro, k)[rows])
-        else:
-            columns.append(np.round(ro.extras[k][rows].reshape(len(rows), -1)[:, 0]).astype(np.int64))
-    table = np.stack(columns, axis=1)  # (n_rows, n_keys)
+    table = np.stack([key_column(ro, k, rows) for k in keys], axis=1)  # (n_rows, n_keys)
     uniq, inverse = np.unique(table, axis=0, return_inverse=True)
     inverse = inverse.reshape(-1)
     n_agents = len(ro.agents)

@@ -68,6 +68,25 @@ class Evaluator:
         return out
 
 
+    @torch.no_grad()
+    def selection_score(self, model: torch.nn.Module, device, name: str = "val") -> float:
+        """The validation error a run's `best` checkpoint minimises: for every channel, the RMS (in
+        normalised units, so that channels of different units weigh alike) of that channel generated
+        from all the others, averaged over the channels. Generating the missing channel is what
+        query, transfer and imitation ask of the model; with every channel given, the model could
+        score well by copying its inputs."""
+        errs = []
+        for c, channel in enumerate(self.channels.names):
+            batch = self.batch(name, [n for n in self.channels.names if n != channel], n_obs=self.n_obs(model)).to(device)
+            mask = batch.present[:, c].bool()
+            if not mask.any():
+                continue
+            mean = model.predict(batch, [channel])[channel][0]  # normalised, like the batch's targets
+            true = batch.image if channel == "object" else batch.tgt_y[channel]
+            errs.append(float(torch.sqrt(((mean[mask] - true[mask]) ** 2).mean())))
+        return float(np.mean(errs))
+
+
 def predict_batch(model: torch.nn.Module, batch: Batch) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
     return model.predict(batch)
 

@@ -9,6 +9,7 @@ the object's real final position is compared with the demonstrated one.
     config    ImitateConfig and `validate`, every check on the arguments
     demos     a demo store's rows (`Demo`, `load_demos`)
     generate  the model side: checkpoint, query, action, joint limits, playback duration
+    retrieve  the retrieval baseline: the nearest recorded training rollout's action instead
     execute   the simulator side: start state, playback, scoring
     summary   the outcome, notes, tables, imitation.md/json, CSV for a real xArm, video
 
@@ -54,6 +55,14 @@ def imitate(ic: ImitateConfig, progress=None) -> Outcome:
     import torch
 
     torch.manual_seed(ic.seed)
+    if ic.nearest_rollout is not None:  # the retrieval baseline: no model
+        from affcli.imitation.retrieve import retrieve
+
+        demos, cfg = load_demos(ic.demo)
+        chosen = select(demos, ic.index, ic.all, ic.demo)
+        gens = retrieve(ic.nearest_rollout, chosen, cfg)
+        source, given = f"nearest training rollout of {ic.nearest_rollout}", "object + final displacement (retrieval)"
+        return _finish(ic, chosen, gens, source, given, t0, progress)
     predictor = load_predictor(ic.checkpoint)
     if ic.demo is not None:
         demos, cfg = load_demos(ic.demo)  # cfg: the scenario config the demos were collected with
@@ -77,9 +86,15 @@ def imitate(ic: ImitateConfig, progress=None) -> Outcome:
         raise InputError(f"the generated {AGENT} action is ambiguous (mean std {g.mean_std_norm:.3g} normalised > "
                          f"threshold {g.threshold:.3g}): more than one action fits this effect; not executing it "
                          "(--force executes it anyway, --no-execute only generates it)")
+    return _finish(ic, chosen, gens, str(predictor.path), given, t0, progress)
+
+
+def _finish(ic: ImitateConfig, chosen: list, gens: list, source: str, given: str, t0: float, progress) -> Outcome:
+    """Execute and score the actions, and write what the command reports."""
+    single = len(chosen) == 1 and not ic.all
     results, executions = execute_all(chosen, gens, execute=ic.executes, force=ic.force, threshold=ic.threshold,
                                       trace=ic.video is not None, progress=progress)
-    out = Outcome(results, str(predictor.path), given, ic.threshold, 0.0, generated=gens[0] if single else None)
+    out = Outcome(results, source, given, ic.threshold, 0.0, generated=gens[0] if single else None)
     out.notes += notes(results, len(gens[0].mean), single)
     if ic.all:
         out.table = summarize(results, ic.threshold)

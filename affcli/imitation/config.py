@@ -26,6 +26,7 @@ class ImitateConfig:
     out: Path | None = None  # folder for the results (JSON, markdown, arrays, CSV)
     export_rate: float | None = None  # Hz: write the joint trajectory as CSV for a real xArm
     seed: int = 0  # torch's seed (prediction and physics are deterministic; kept for the convention)
+    nearest_rollout: Path | None = None  # instead of the model: replay the nearest training rollout of this store (retrieve.py)
 
     @property
     def executes(self) -> bool:
@@ -53,6 +54,9 @@ def validate(ic: ImitateConfig) -> None:
         (ic.video_fps < 1, f"--video-fps must be ≥ 1, got {ic.video_fps}"),
         (ic.effect_points < 1, f"--effect-points must be ≥ 1, got {ic.effect_points}"),
         (ic.video is not None and Path(ic.video).suffix.lower() != ".mp4", f"--video writes an mp4 file: give a path ending in .mp4, got {ic.video}"),
+        (ic.nearest_rollout is not None and ic.demo is None, "--nearest-rollout retrieves by a demo's object and final displacement: it needs --demo"),
+        (ic.nearest_rollout is not None and ic.checkpoint is not None, "give --checkpoint (the model) or --nearest-rollout (retrieval), not both"),
+        (ic.nearest_rollout is not None and not Path(ic.nearest_rollout).exists(), f"robot store {ic.nearest_rollout} does not exist"),
         (ic.demo is not None and not Path(ic.demo).exists(), f"demo store {ic.demo} does not exist (collect one with `affcli collect move --demos`)"),
     ]
     for wrong, message in checks:

@@ -6,11 +6,18 @@ blend:  L^F = sum_c w_c L_c with convex weights (random in training, equal at qu
 decode: per channel (L^F, t_target) -> mean and std (softplus + floor); the image decoder gives a
 mean and a std per pixel. Loss: Gaussian NLL per predicted number, averaged over a channel's
 targets, summed over the channels the tuple has.
+
+With `modes` = K > 1 every decoder gives K alternatives of the whole channel (a trajectory or an
+image) and a gate over them (docs/model.md, "Modes"): an ambiguous query, such as the UR10's palm
+or finger push in roll, then gets sharp alternatives instead of their blurred mean. The loss is
+the mixture's NLL; a point prediction is the most probable alternative, with a std that also
+counts how far the others lie from it (so the ambiguity flag still sees the ambiguity).
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import torch
 from torch import nn
@@ -20,6 +27,31 @@ from affcli.model.batch import Batch
 from affcli.model.config import Channels, ModelConfig
 
 LOG_2PI = math.log(2 * math.pi)
+
+
+@dataclass
+class Modes:
+    """K alternatives of one channel: mean and std (B, K, ...) and gate logits (B, K)."""
+
+    mean: torch.Tensor
+    std: torch.Tensor
+    logit: torch.Tensor
+
+    @property
+    def weight(self) -> torch.Tensor:
+        return F.softmax(self.logit, dim=-1)  # (B, K)
+
+    def point(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """(mean, std) (B, ...) of the most probable alternative. Its std is the RMS spread of the
+        mixture about that mean: sqrt(sum_k w_k (std_k^2 + (mean_k - mean_top)^2))."""
+        if self.mean.shape[1] == 1:
+            return self.mean[:, 0], self.std[:, 0]
+        top = self.logit.argmax(dim=-1)  # (B,)
+        b = torch.arange(len(top), device=top.device)
+        mean = self.mean[b, top]
+        w = self.weight.view(*self.weight.shape, *([1] * (self.mean.dim() - 2)))
+        var = (w * (self.std ** 2 + (self.mean - mean.unsqueeze(1)) ** 2)).sum(dim=1)
+        return mean, var.sqrt()
 
 
 def mlp(d_in: int, hidden: int, d_out: int, layers: int) -> nn.Sequential:
@@ -64,19 +96,27 @@ class TrajEncoder(nn.Module):
 
 
 class TrajDecoder(nn.Module):
-    """(L^F, t) -> mean, std of the channel's value at t."""
+    """(L^F, t) -> mean, std of the channel's value at t; with modes > 1, of each alternative (one
+    shared MLP whose last layer reads out every alternative, and a gate over them from L^F)."""
 
-    def __init__(self, dim: int, cfg: ModelConfig):
+    def __init__(self, dim: int, cfg: ModelConfig, modes: int = 1):
         super().__init__()
         self.time = TimeFeatures(cfg.time_frequencies)
-        self.net = mlp(cfg.latent + self.time.dim, cfg.hidden, 2 * dim, cfg.layers)
-        self.floor = cfg.std_floor
+        self.net = mlp(cfg.latent + self.time.dim, cfg.hidden, 2 * dim * modes, cfg.layers)
+        self.gate = nn.Linear(cfg.latent, modes) if modes > 1 else None
+        self.floor, self.K, self.dim = cfg.std_floor, modes, dim
+
+    def modes(self, latent: torch.Tensor, t: torch.Tensor) -> Modes:
+        # latent (B, Z), t (B, n, 1) -> mean, std (B, K, n, d), logit (B, K)
+        z = latent.unsqueeze(1).expand(-1, t.shape[1], -1)
+        out = self.net(torch.cat([z, self.time(t)], dim=-1))  # (B, n, K * 2d)
+        mean, raw = out.view(*out.shape[:2], self.K, 2 * self.dim).transpose(1, 2).chunk(2, dim=-1)
+        logit = self.gate(latent) if self.gate is not None else latent.new_zeros(len(latent), 1)
+        return Modes(mean, F.softplus(raw) + self.floor, logit)
 
     def forward(self, latent: torch.Tensor, t: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        # latent (B, Z), t (B, K, 1) -> mean, std (B, K, d)
-        z = latent.unsqueeze(1).expand(-1, t.shape[1], -1)
-        mean, raw = self.net(torch.cat([z, self.time(t)], dim=-1)).chunk(2, dim=-1)
-        return mean, F.softplus(raw) + self.floor
+        # latent (B, Z), t (B, n, 1) -> mean, std (B, n, d)
+        return self.modes(latent, t).point()
 
 
 class ImageEncoder(nn.Module):
@@ -98,9 +138,10 @@ class ImageEncoder(nn.Module):
 
 
 class ImageDecoder(nn.Module):
-    """L^F -> per-pixel mean and std of the normalised depth image (mirror of the encoder)."""
+    """L^F -> per-pixel mean and std of the normalised depth image (mirror of the encoder); with
+    modes > 1, of each alternative image (the last layer gives every alternative's maps) and a gate."""
 
-    def __init__(self, size: tuple[int, int], cfg: ModelConfig):
+    def __init__(self, size: tuple[int, int], cfg: ModelConfig, modes: int = 1):
         super().__init__()
         c1, c2, c3 = cfg.conv_channels
         self.base = (c3, size[0] // 8, size[1] // 8)
@@ -109,14 +150,21 @@ class ImageDecoder(nn.Module):
             nn.ReLU(),
             nn.ConvTranspose2d(c3, c2, 4, 2, 1), nn.ReLU(),
             nn.ConvTranspose2d(c2, c1, 4, 2, 1), nn.ReLU(),
-            nn.ConvTranspose2d(c1, 2, 4, 2, 1),
+            nn.ConvTranspose2d(c1, 2 * modes, 4, 2, 1),
         )
-        self.floor = cfg.std_floor
+        self.gate = nn.Linear(cfg.latent, modes) if modes > 1 else None
+        self.floor, self.K = cfg.std_floor, modes
+
+    def modes(self, latent: torch.Tensor) -> Modes:
+        # latent (B, Z) -> mean, std (B, K, 1, H, W), logit (B, K)
+        out = self.deconv(self.fc(latent).view(-1, *self.base))  # (B, 2K, H, W)
+        mean, raw = out.view(len(out), self.K, 2, *out.shape[2:]).chunk(2, dim=2)
+        logit = self.gate(latent) if self.gate is not None else latent.new_zeros(len(latent), 1)
+        return Modes(mean, F.softplus(raw) + self.floor, logit)
 
     def forward(self, latent: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         # latent (B, Z) -> mean, std (B, 1, H, W)
-        mean, raw = self.deconv(self.fc(latent).view(-1, *self.base)).chunk(2, dim=1)
-        return mean, F.softplus(raw) + self.floor
+        return self.modes(latent).point()
 
 
 def gaussian_nll(y: torch.Tensor, mean: torch.Tensor, std: torch.Tensor, beta: float = 0.0) -> torch.Tensor:
@@ -126,10 +174,31 @@ def gaussian_nll(y: torch.Tensor, mean: torch.Tensor, std: torch.Tensor, beta: f
     al. 2022): plain NLL scales the gradient on a mean by 1/std^2, so points the model is still
     unsure of (a force peak, an object's edge) barely pull their mean and are explained by a wide
     std instead. beta = 0 is the plain Gaussian NLL; the minimiser (mean, std) is the same."""
+    return _point_nll(y, mean, std, beta).flatten(1).mean(dim=1)
+
+
+def _point_nll(y: torch.Tensor, mean: torch.Tensor, std: torch.Tensor, beta: float) -> torch.Tensor:
     nll = 0.5 * LOG_2PI + torch.log(std) + 0.5 * ((y - mean) / std) ** 2
-    if beta:
-        nll = nll * std.detach() ** (2 * beta)
-    return nll.flatten(1).mean(dim=1)
+    return nll * std.detach() ** (2 * beta) if beta else nll
+
+
+def mixture_nll(y: torch.Tensor, modes: Modes, beta: float = 0.0) -> torch.Tensor:
+    """Per-sample loss of a channel under its alternatives: y (B, ...) against modes (B, K, ...) -> (B,).
+
+    The likelihood of the whole channel (all its n predicted numbers together) is a mixture over the
+    K alternatives, p = sum_k w_k prod_i N(y_i | mean_ki, std_ki). Because the product runs over the
+    whole trajectory or image, one alternative explains a sample (its responsibility
+    r_k = w_k prod_i N / p is near 0 or 1), and each alternative becomes a sharp answer of its own.
+    The loss is the EM form of -log p: sum_k r_k nll_k (r not differentiated; nll_k the mean
+    per-number NLL, on the scale of gaussian_nll, which it equals for K = 1) plus the gate's cross
+    entropy against r. Its gradient on the alternatives is that of -log p / n; the gate's is not
+    divided by n, which would leave a gate over 4096 pixels untrained. beta as in gaussian_nll."""
+    per = _point_nll(y.unsqueeze(1), modes.mean, modes.std, beta).flatten(2)  # (B, K, n)
+    if modes.mean.shape[1] == 1:
+        return per[:, 0].mean(dim=1)
+    log_w = F.log_softmax(modes.logit, dim=-1)  # (B, K)
+    r = F.softmax(log_w - per.sum(dim=-1), dim=-1).detach()  # (B, K) responsibilities
+    return (r * per.mean(dim=-1)).sum(dim=-1) - (r * log_w).sum(dim=-1)
 
 
 class BlendedCNMP(nn.Module):
@@ -142,9 +211,9 @@ class BlendedCNMP(nn.Module):
         self.channels, self.cfg = channels, cfg.validate(channels)
         self.names = channels.names
         self.object_encoder = ImageEncoder(channels.image_size, cfg)
-        self.object_decoder = ImageDecoder(channels.image_size, cfg)
+        self.object_decoder = ImageDecoder(channels.image_size, cfg, cfg.modes)
         self.encoders = nn.ModuleDict({c: TrajEncoder(d, cfg) for c, d in channels.traj.items()})
-        self.decoders = nn.ModuleDict({c: TrajDecoder(d, cfg) for c, d in channels.traj.items()})
+        self.decoders = nn.ModuleDict({c: TrajDecoder(d, cfg, cfg.modes) for c, d in channels.traj.items()})
 
     def encode(self, image: torch.Tensor | None, obs_t: dict, obs_y: dict, obs_mask: dict, weights: torch.Tensor) -> torch.Tensor:
         """Blended latent L^F (B, Z). weights (B, C) in self.names order; a channel whose weight
@@ -161,12 +230,14 @@ class BlendedCNMP(nn.Module):
             latent = latent + weights[:, c:c + 1] * z
         return latent
 
+    def decode_modes(self, latent: torch.Tensor, tgt_t: dict, want: list[str]) -> dict[str, Modes]:
+        """The alternatives of every wanted channel: object (B, K, 1, H, W), trajectories (B, K, n, d)."""
+        return {name: self.object_decoder.modes(latent) if name == "object" else self.decoders[name].modes(latent, tgt_t[name])
+                for name in want}
+
     def decode(self, latent: torch.Tensor, tgt_t: dict, want: list[str]) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
-        """Mean and std of every wanted channel: object (B, 1, H, W), trajectories (B, K, d)."""
-        out = {}
-        for name in want:
-            out[name] = self.object_decoder(latent) if name == "object" else self.decoders[name](latent, tgt_t[name])
-        return out
+        """Mean and std of every wanted channel: object (B, 1, H, W), trajectories (B, n, d)."""
+        return {name: m.point() for name, m in self.decode_modes(latent, tgt_t, want).items()}
 
     def predict(self, batch: Batch, want: list[str] | None = None) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
         """Mean and std of every (wanted) channel at the batch's targets, from its given channels."""
@@ -176,13 +247,13 @@ class BlendedCNMP(nn.Module):
     def loss(self, batch: Batch) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         """Total loss and the per-channel mean NLL over the samples that have the channel."""
         latent = self.encode(batch.image, batch.obs_t, batch.obs_y, batch.obs_mask, batch.weights)
-        pred = self.decode(latent, batch.tgt_t, self.names)
+        pred = self.decode_modes(latent, batch.tgt_t, self.names)
         total = torch.zeros((), device=latent.device)
         per = {}
         B = latent.shape[0]
         for c, name in enumerate(self.names):
             y = batch.image if name == "object" else batch.tgt_y[name]
-            nll = gaussian_nll(y, *pred[name], self.cfg.beta_nll)  # (B,)
+            nll = mixture_nll(y, pred[name], self.cfg.beta_nll)  # (B,)
             mask = batch.present[:, c]
             total = total + (nll * mask).sum() / B
             per[name] = ((nll * mask).sum() / mask.sum().clamp(min=1.0)).detach()

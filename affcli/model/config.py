@@ -62,6 +62,7 @@ class ModelConfig:
     std_floor: float = 0.01  # added to softplus(raw std), in normalised units: keeps the NLL finite
     time_frequencies: int = 6  # Fourier features of t for the trajectory MLPs (0 = the raw t only)
     beta_nll: float = 0.5  # weight each point's NLL by std^(2 beta) (0 = plain NLL; see cnmp.gaussian_nll)
+    modes: int = 1  # alternatives per decoded channel, with a gate (1 = one Gaussian; cnmp.Modes)
 
     def validate(self, channels: Channels | None = None) -> ModelConfig:
         for name in ("latent", "hidden", "layers"):
@@ -71,6 +72,8 @@ class ModelConfig:
             raise ConfigError(f"model.conv_channels must be three positive ints, got {self.conv_channels}")
         if not 0 <= self.time_frequencies <= 12:
             raise ConfigError(f"model.time_frequencies must be in 0..12, got {self.time_frequencies}")
+        if not 1 <= self.modes <= 8:
+            raise ConfigError(f"model.modes must be in 1..8, got {self.modes}")
         if not 0 <= self.beta_nll <= 1:
             raise ConfigError(f"model.beta_nll must be in [0, 1], got {self.beta_nll}")
         if not 0 < self.std_floor < 1:
@@ -90,6 +93,16 @@ class TrainConfig:
     n_targets: int = 25  # target time points per trajectory channel per sample
     keep_prob: float = 0.5  # channel dropping: each present channel is kept with this probability
     # (a sample that would keep none keeps one at random), so every non-empty subset is seen
+    # query forms used at run time: with this probability a trajectory channel is observed at its
+    # final point (t = 1) only, as imitation gives the effect (the final displacement) and as a user
+    # who knows only an outcome does; uniform random points almost never include t = 1 alone
+    final_obs_prob: float = 0.25
+    # validation: every val_every-th training rollout of a group (Rollouts.val_mask) is kept out of
+    # training; the run's `best` checkpoint is the one with the lowest validation error (0 = none)
+    val_every: int = 10
+    # the object image of a training sample comes from a random rollout of the same object, not from
+    # the rollout that gives the effect: its start-pose noise must not name the rollout (Sampler.draw)
+    image_of_object: bool = False
     eval_every: int = 250  # steps between held-out evaluations (progress line + metrics.jsonl)
     checkpoint_every: int = 1000  # steps between checkpoints (one is always written at the end)
     checkpoint_seconds: float = 300.0  # and one after this much wall-clock time since the last (and on Ctrl-C)
@@ -108,6 +121,10 @@ class TrainConfig:
             raise ConfigError(f"train.checkpoint_seconds must be > 0, got {self.checkpoint_seconds}")
         if not 0 < self.lr < 1:
             raise ConfigError(f"train.lr must be in (0, 1), got {self.lr}")
+        if not 0 <= self.final_obs_prob <= 1:
+            raise ConfigError(f"train.final_obs_prob must be in [0, 1], got {self.final_obs_prob}")
+        if self.val_every < 0 or self.val_every == 1:
+            raise ConfigError(f"train.val_every must be 0 (no validation) or ≥ 2, got {self.val_every}")
         if not 0 < self.keep_prob <= 1:
             raise ConfigError(f"train.keep_prob must be in (0, 1], got {self.keep_prob}")
         if self.device not in ("auto", "cpu", "cuda"):

@@ -40,11 +40,12 @@ def finished(run_dir: Path, steps: int | None = None) -> Path | None:
     """The final checkpoint of a run that reached `steps` (default: its own configured steps); an
     index (knn) is finished once saved. None when the run is missing or unfinished."""
     try:
-        ck = checkpoint.load(run_dir)
+        ck = checkpoint.load(run_dir, newest=True)
     except InputError:
         return None
     target = ck.record.train.steps if steps is None else steps
-    return ck.path if ck.step >= target or ck.record.model_kind == KNN else None
+    done = ck.step >= target or ck.record.model_kind == KNN
+    return checkpoint.resolve(run_dir) if done else None  # the run's best checkpoint, when it has one
 
 
 def ensure_dataset(plan: ReportPlan) -> Path:
@@ -71,8 +72,9 @@ def ensure_run(plan: ReportPlan, name: str, kind: str = BLENDED, seed: int = 0,
     if done is not None:
         return done
     say(f"training {out}")
-    return train(TrainRun(plan.dataset, out, mcfg, tcfg, resume=True, kind=kind,
-                          baseline=baseline or BaselineConfig(), objects=objects), progress=False)
+    train(TrainRun(plan.dataset, out, mcfg, tcfg, resume=True, kind=kind,
+                   baseline=baseline or BaselineConfig(), objects=objects), progress=False)
+    return checkpoint.resolve(out)  # its best checkpoint, when it has one
 
 
 def cached_eval(plan: ReportPlan, ckpt: Path, obs: int = EVAL_OBS) -> dict:

@@ -93,6 +93,7 @@ _calibrations: dict[str, "Calibration"] = {}  # per-process cache of pure functi
 SCHEMA = {
     "agents": List(Str(choices=("xarm7",)), 1, "an xArm 7 experiment"),
     "demos": Bool("true: experimenter pushes, no robot (--demos)"),
+    "demos_per_object": Int("[1, 1000000]", "demos per object when demos = true (rollouts_per_object counts robot rollouts)"),
     "place": PLACE,
     "noise": noise(),
     "targets": Table({
@@ -197,7 +198,7 @@ def plan(cfg: dict) -> list[dict]:
         {"agent": "xarm7", "action": "demo" if cfg["demos"] else o["action"], "object": i, "rep": r,
          "split": 1 if cfg["demos"] or (every and r % every == every - 1) else 0}
         for i, o in enumerate(cfg["objects"])
-        for r in range(cfg["rollouts_per_object"])
+        for r in range(cfg["demos_per_object"] if cfg["demos"] else cfg["rollouts_per_object"])
     ]
 
 
