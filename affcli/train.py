@@ -116,7 +116,9 @@ def new_record(dataset: Path, mcfg: ModelConfig, tcfg: TrainConfig, kind: str = 
                          + (" or not among --objects)" if objects else ")"))
     src = DataSource.of(ro, chosen)
     fit = "train"
-    if tcfg.val_every:  # carve validation rows for checkpoint selection, when the split has enough
+    # carve validation rows for checkpoint selection, when the split has enough; the nearest-neighbour
+    # index is not trained, so there is nothing to select, and it indexes every training rollout
+    if tcfg.val_every and kind != KNN:
         carved = replace(src, val_every=tcfg.val_every)
         val_rows = ro.val_mask(tcfg.val_every) & train_mask
         if val_rows.any() and (train_mask & ~val_rows).any():

@@ -102,7 +102,7 @@ class TrainConfig:
     val_every: int = 10
     # the object image of a training sample comes from a random rollout of the same object, not from
     # the rollout that gives the effect: its start-pose noise must not name the rollout (Sampler.draw)
-    image_of_object: bool = False
+    image_of_object: bool = True
     eval_every: int = 250  # steps between held-out evaluations (progress line + metrics.jsonl)
     checkpoint_every: int = 1000  # steps between checkpoints (one is always written at the end)
     checkpoint_seconds: float = 300.0  # and one after this much wall-clock time since the last (and on Ctrl-C)
