@@ -23,16 +23,33 @@ latents_every = 0
 """
 
 
-def test_ur10_without_its_input_is_ambiguous(tmp_path):
+@pytest.fixture(scope="module")
+def roll_small(tmp_path_factory):
+    """A small roll collection (sphere and cuboid, 2 rollouts each) and a function that trains the
+    small model on it with `modes` alternatives once, returning its run folder."""
+    root = tmp_path_factory.mktemp("roll")
+    data = root / "roll.zarr"
+    run_cli("collect", "roll", "-k", "2", "--objects", "sphere", "--objects", "cuboid", "--out", str(data), "-q", check_rc=0)
+    runs: dict = {}
+
+    def run(modes: int):
+        if modes not in runs:
+            (root / f"cfg{modes}.toml").write_text(CONFIG.replace("[train]", f"modes = {modes}\n[train]"))
+            run_cli("train", str(data), "--out", str(root / f"run{modes}"), "--config", str(root / f"cfg{modes}.toml"),
+                    "-q", check_rc=0)
+            runs[modes] = root / f"run{modes}"
+        return runs[modes]
+
+    return data, run
+
+
+def test_ur10_without_its_input_is_ambiguous(roll_small):
     from affcli import query
     from affcli.data.tuples import load_rollouts
 
-    data = tmp_path / "roll.zarr"
-    run_cli("collect", "roll", "-k", "2", "--objects", "sphere", "--objects", "cuboid", "--out", str(data), "-q", check_rc=0)
-    (tmp_path / "cfg.toml").write_text(CONFIG)
-    run_cli("train", str(data), "--out", str(tmp_path / "run"), "--config", str(tmp_path / "cfg.toml"), "-q", check_rc=0)
+    data, run = roll_small
     ro = load_rollouts(data)
-    p = query.load(tmp_path / "run")
+    p = query.load(run(1))
     kuka, ur10 = ro.agents.index("kuka"), ro.agents.index("ur10")
     direction = ro.extras["direction"][:, 0]
     without, given = [], []
@@ -49,7 +66,7 @@ def test_ur10_without_its_input_is_ambiguous(tmp_path):
     assert np.mean([r.ambiguous for r in given]) <= 0.1
 
 
-def test_two_modes_give_the_two_ur10_pushes_where_one_gaussian_blurs_them(tmp_path):
+def test_two_modes_give_the_two_ur10_pushes_where_one_gaussian_blurs_them(roll_small):
     """modes = 2 (cnmp.Modes): without UR10 input its action has two answers (palm push, finger
     push). The mixture must give both as sharp alternatives, each near one of the recorded pushes,
     where the one-Gaussian model gives their blurred mean with a wide std; and the ambiguity flag
@@ -57,14 +74,8 @@ def test_two_modes_give_the_two_ur10_pushes_where_one_gaussian_blurs_them(tmp_pa
     from affcli import query
     from affcli.data.tuples import load_rollouts
 
-    data = tmp_path / "roll.zarr"
-    run_cli("collect", "roll", "-k", "2", "--objects", "sphere", "--objects", "cuboid", "--out", str(data), "-q", check_rc=0)
-    preds = {}
-    for modes in (1, 2):
-        (tmp_path / f"cfg{modes}.toml").write_text(CONFIG.replace("[train]", f"modes = {modes}\n[train]"))
-        run_cli("train", str(data), "--out", str(tmp_path / f"run{modes}"), "--config", str(tmp_path / f"cfg{modes}.toml"),
-                "-q", check_rc=0)
-        preds[modes] = query.load(tmp_path / f"run{modes}")
+    data, run = roll_small
+    preds = {modes: query.load(run(modes)) for modes in (1, 2)}
     ro = load_rollouts(data)
     ur10 = ro.agents.index("ur10")
     action = ro.action  # which of the UR10's two pushes a rollout is
