@@ -31,10 +31,12 @@ def echo_checkpoint(path) -> None:
 
     path = Path(path)
     print(f"checkpoint {path}")
-    best = path.parent / "best" / "meta.json"
-    if best.exists():  # what query, eval, imitate and transfer use for the run folder
-        meta = json.loads(best.read_text())
-        print(f"best {best.parent} (step {meta['step']}, validation error {meta['val_score']:.4g}): used for the run folder")
+    from affcli import checkpoint
+
+    best = path.parent / checkpoint.BEST
+    if (best / "meta.json").exists():  # what query, eval, imitate and transfer use for the run folder
+        rec = checkpoint.load_record(best)
+        print(f"best {best} (step {rec.step}, validation error {rec.val_score:.4g}): used for the run folder")
     log = path.parent / "metrics.jsonl"
     lines = log.read_text().splitlines() if log.exists() else []
     if not lines:

@@ -85,8 +85,11 @@ def source_tuples(src: DataSource, cache: dict, strict: bool = True) -> TupleSet
               "using it as it is now", file=sys.stderr)
     rows = src.rows or "train"
     train = ro.train_mask()
-    val = ro.val_mask(src.val_every)
-    mask = {"train": train, "test": ~train, "all": np.ones(ro.n, bool), "fit": train & ~val, "val": val}[rows]
+    if rows in ("fit", "val"):  # the carve is computed only for the sets that use it
+        val = ro.val_mask(src.val_every)
+        mask = train & ~val if rows == "fit" else val
+    else:
+        mask = {"train": train, "test": ~train, "all": np.ones(ro.n, bool)}[rows]
     if rows in ("train", "fit", "val") and src.objects is not None:
         mask = mask & np.isin(ro.object, src.objects)
     picked = np.flatnonzero(mask)

@@ -67,7 +67,6 @@ class Evaluator:
             out[name] = rms_errors(pred, batch, self.channels, self.norm)
         return out
 
-
     @torch.no_grad()
     def selection_score(self, model: torch.nn.Module, device, name: str = "val") -> float:
         """The validation error a run's `best` checkpoint minimises: for every channel, the RMS (in

@@ -11,6 +11,7 @@ import numpy as np
 from affcli.errors import InputError
 from affcli.imitation.demos import Demo
 from affcli.imitation.generate import AGENT, Clip, Generated, playback_duration
+from affcli.model.config import Channels
 
 
 def retrieve(store: Path, demos: list[Demo], cfg: dict) -> list[Generated]:
@@ -26,7 +27,7 @@ def retrieve(store: Path, demos: list[Demo], cfg: dict) -> list[Generated]:
     names = np.array([o["name"] for o in ro.manifest["objects"]])[ro.object]  # (N,)
     train = ro.train_mask() & (ro.agent == ro.agents.index(AGENT))
     final = ro.effect[:, -1, :2]  # (N, 2)
-    measured = ro.manifest.get("action_channel", "measured") == "measured"
+    measured = Channels.from_manifest(ro.manifest).action_channel == "measured"
     out = []
     for d in demos:
         rows = np.flatnonzero(train & (names == d.object))

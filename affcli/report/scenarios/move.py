@@ -89,9 +89,8 @@ def imitation_section(ctx: ReportContext) -> Section:
 def imitation_markdown(ours: list[list[dict]], nearest: list[dict], demos: Path) -> Section:
     """The section from `affcli imitate --all` tables (imitation.summarize rows): one per seed of
     ours, and the nearest-rollout baseline's."""
-    def rate(table: list[dict], name: str) -> float:
-        return next(r["success_rate"] for r in table if r["object"] == name)
-
+    seeds = [{r["object"]: r for r in t} for t in ours]  # per seed: object kind -> its row
+    near = {r["object"]: r["success_rate"] for r in nearest}
     lines = ["### Effect-based imitation (the paper's §IV-D)", "",
              f"`affcli imitate --all` on `{demos}` ({ours[0][-1]['n']} experimenter demos): the model is given the object's "
              "depth image and the final displacement (t = 1) and generates the xArm 7's action, which is executed in "
@@ -103,12 +102,12 @@ def imitation_markdown(ours: list[list[dict]], nearest: list[dict], demos: Path)
     summary = {}
     for row in ours[0]:
         name = row["object"]
-        vals = np.array([rate(t, name) for t in ours])
-        refused = [next(r["refused"] for r in t if r["object"] == name) for t in ours]
-        summary[name] = {"ours": vals.tolist(), "refused": refused, "nearest": rate(nearest, name)}
+        vals = np.array([s[name]["success_rate"] for s in seeds])
+        refused = [s[name]["refused"] for s in seeds]
+        summary[name] = {"ours": vals.tolist(), "refused": refused, "nearest": near[name]}
         lines.append(f"| {name} | {100 * vals.mean():.1f} ± {100 * vals.std():.1f} % | "
                      f"{', '.join(f'{100 * v:.0f} %' for v in vals)} | {', '.join(map(str, refused))} | "
-                     f"{100 * rate(nearest, name):.0f} % |")
+                     f"{100 * near[name]:.0f} % |")
     lines.append("")
     claims = []
     classes = [n for n in ("all non-rollable", "all rollable") if n in summary]
