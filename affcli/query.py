@@ -22,6 +22,7 @@ import torch
 
 from affcli import checkpoint
 from affcli.errors import InputError
+from affcli.model.std_map import IDENTITY, StdMap
 from affcli.io import MAX_T, as_observation, atomic_write_text, check_finite, output_dir, write_image_png, write_npy
 from affcli.model.blend import agent_columns, blend_weights
 from affcli.model.cnmp import BlendedCNMP
@@ -31,10 +32,11 @@ from affcli.model.kinds import BLENDED
 @dataclass
 class ChannelResult:
     mean: np.ndarray  # trajectories (T, d) in physical units; the object (H, W) depth in metres
-    std: np.ndarray  # same shape
-    mean_std: float  # mean predicted std, physical units
-    mean_std_norm: float  # mean predicted std in normalised units (what `ambiguous` compares)
+    std: np.ndarray  # same shape; recalibrated when `recalibrated`
+    mean_std: float  # mean of `std`, physical units
+    mean_std_norm: float  # mean of the model's raw std in normalised units (what `ambiguous` compares)
     threshold: float | None  # ambiguity threshold in normalised units (from the checkpoint)
+    recalibrated: bool = False  # `std` went through the checkpoint's StdMap (evaluation/calibration.py)
     # a model with modes > 1: every alternative's gate weight (K,) and mean (K, ...) (same units as
     # `mean`, which is the most probable of them); empty for a one-Gaussian model
     mode_weights: np.ndarray = field(default_factory=lambda: np.zeros(0))
@@ -60,7 +62,7 @@ class Prediction:
             "checkpoint": self.checkpoint, "given": self.given, "wanted": list(self.outputs),
             "weights": self.weights,
             "outputs": {c: {"shape": list(r.mean.shape), "mean_std": r.mean_std, "mean_std_normalised": r.mean_std_norm,
-                            "ambiguity_threshold": r.threshold, "ambiguous": r.ambiguous,
+                            "std_recalibrated": r.recalibrated, "ambiguity_threshold": r.threshold, "ambiguous": r.ambiguous,
                             **({"mode_weights": r.mode_weights.tolist()} if len(r.mode_weights) else {})}
                         for c, r in self.outputs.items()},
         }
@@ -96,6 +98,9 @@ class Predictor:
         self.path = ckpt.path
         self.record = rec
         self.thresholds: dict[str, float] = dict(rec.ambiguity)
+        # the std map per channel fitted on the validation rows (the identity where the run has none):
+        # the std a query returns is the recalibrated one; the ambiguity flag reads the raw one
+        self.std_maps = {c: StdMap.from_json(v) for c, v in rec.calibration.items()}
         self.names = self.channels.names
         self.agent_cols = agent_columns(self.names)
 
@@ -186,10 +191,11 @@ class Predictor:
                 if c == "object":
                     mean, std = mean[0][..., None], std[0][..., None]  # (H, W, 1) for the scalar stats
                 std_norm = float(std.mean())
+                std = self.std_maps.get(c, IDENTITY).apply(std)
                 mean, std = self.norm.denorm(c, mean), self.norm.denorm_std(c, std)
                 if c == "object":
                     mean, std = mean[..., 0], std[..., 0]
-                res = ChannelResult(mean, std, float(std.mean()), std_norm, self.thresholds.get(c))
+                res = ChannelResult(mean, std, float(std.mean()), std_norm, self.thresholds.get(c), c in self.std_maps)
                 if modes[c].mean.shape[1] > 1:
                     gate = modes[c].weight[b].numpy()
                     order = np.argsort(-gate, kind="stable")

@@ -40,7 +40,7 @@ CONTAINER_KEYS = ("format", "format_version", "saved", "optim_structure")
 
 RECORD_KEYS = {"schema_version", "model_kind", "model", "train", "channels", "norm", "scenario", "dataset",
                "sources", "eval_sets", "objects", "outcomes", "step", "parent", "baseline", "knn_size", "rng",
-               "ambiguity", "demo", "replay_ratio", "val_score"}
+               "ambiguity", "demo", "replay_ratio", "val_score", "calibration"}
 
 # train settings added after runs were first recorded, at the value that reproduces such a run (a
 # record without them was trained without validation, final-point observations, or images of
@@ -70,6 +70,9 @@ class RunRecord:
     demo: DataSource | None = None  # transfer: the new demonstration
     replay_ratio: float | None = None  # transfer: share of each batch replayed from old data
     val_score: float | None = None  # Evaluator.selection_score of these weights (runs with validation rows)
+    # channel -> the map of its predicted std fitted on the validation rows ({factor, power, ref}:
+    # evaluation/calibration.StdMap); empty: not recalibrated (no validation rows, no std, an older run)
+    calibration: dict[str, dict[str, float]] = field(default_factory=dict)
 
     # -- views ---------------------------------------------------------------------------------------
     @property
@@ -105,6 +108,8 @@ class RunRecord:
                 out[key] = getattr(self, key)
         if self.ambiguity:
             out["ambiguity"] = dict(self.ambiguity)
+        if self.calibration:
+            out["calibration"] = dict(self.calibration)
         if self.demo is not None:
             out["demo"] = self.demo.to_json()
         return out
@@ -151,6 +156,7 @@ class RunRecord:
                 demo=DataSource.from_json(obj["demo"]) if obj.get("demo") else None,
                 replay_ratio=None if obj.get("replay_ratio") is None else float(obj["replay_ratio"]),
                 val_score=None if obj.get("val_score") is None else float(obj["val_score"]),
+                calibration={str(k): {str(kk): float(vv) for kk, vv in v.items()} for k, v in obj.get("calibration", {}).items()},
             )
         except InputError:
             raise

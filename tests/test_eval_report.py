@@ -39,7 +39,8 @@ def test_report_has_every_table_and_figure(insert_report):
     md = (out / "report.md").read_text()
     for section in ("## Our model, per input configuration (mean ± std over 2 seeds: 0, 1)", "The paper's table for this case:",
                     "## Against the baselines", "### 5 observation points per given trajectory", "### Whole given trajectories",
-                    "The paper's Table IV", "## The paper's qualitative claims", "![latent PCA](img/latent-pca.png)"):
+                    "The paper's Table IV", "## The paper's qualitative claims", "![latent PCA](img/latent-pca.png)",
+                    "## Calibration of the std", "![calibration](img/calibration.png)"):
         assert section in md, section
     data = json.loads((out / "report.json").read_text())
     configs = ["object+effect+ur10", "object+effect", "object+ur10", "effect+ur10", "object", "effect", "ur10"]
@@ -54,7 +55,10 @@ def test_report_has_every_table_and_figure(insert_report):
     assert len(data["claims"]) == 2 and all(isinstance(c[1], bool) for c in data["claims"])
     pca = data["latent_pca"]
     assert pca["steps"][0] == 0 and len(pca["separation"]) == len(pca["steps"])
-    for img in ("latent-pca.png", "predictions-object.png", "predictions-object+effect+ur10.png"):
+    cal = data["calibration"]  # both seeds' coverage, raw and recalibrated, for every channel
+    assert set(cal) == {"object", "effect", "ur10"} and all(set(v) == {"raw", "recalibrated"} for v in cal.values())
+    assert all(0 <= v["raw"]["coverage_1sd"] <= v["raw"]["coverage_2sd"] <= 1 for v in cal.values())
+    for img in ("latent-pca.png", "predictions-object.png", "predictions-object+effect+ur10.png", "calibration.png"):
         assert (out / "img" / img).stat().st_size > 5000
     assert (out / "runs" / "knn" / "table.md").exists() and (out / "runs" / "concat-mse-time-whole" / "table.csv").exists()
 

@@ -42,3 +42,29 @@ def test_best_checkpoint_is_the_lowest_validation_error_and_resume_goes_on_from_
     # query, eval and imitate use the best checkpoint by default
     proc = run_cli("eval", str(run), "--out", str(tmp_path / "ev"), "--draws", "1", check_rc=0)
     assert json.loads((tmp_path / "ev" / "table.json").read_text())["checkpoint"].endswith("best")
+    # the best checkpoint stores a std map per channel fitted on the validation rows; eval reports the
+    # raw and the recalibrated std, and query returns the recalibrated one (the flag reads the raw one)
+    from affcli.model.std_map import StdMap
+
+    cal = json.loads((tmp_path / "ev" / "calibration.json").read_text())
+    best = checkpoint.load_record(run)  # after the resumed steps
+    assert set(best.calibration) == {"object", "effect", "xarm7"} and cal["source"].startswith("the checkpoint's")
+    for c, both in cal["channels"].items():
+        assert both["recalibrated"]["map"] == best.calibration[c] and both["raw"]["map"]["power"] == 1.0
+        assert 0 <= both["raw"]["coverage_1sd"] <= both["raw"]["coverage_2sd"] <= 1
+    assert (tmp_path / "ev" / "calibration.png").stat().st_size > 0
+    import numpy as np
+
+    from affcli import query
+
+    p = query.load(run)
+    ro = load_rollouts(data)
+    given = {"object": ro.depth[0], "effect": ro.effect[0]}
+    out = p.predict(given, want=["xarm7"])["xarm7"]
+    p.std_maps = {}  # the same query without the map: the model's raw std
+    raw = p.predict(given, want=["xarm7"])["xarm7"]
+    m = StdMap.from_json(best.calibration["xarm7"])
+    expect = p.norm.denorm_std("xarm7", m.apply(raw.std / p.norm.std["xarm7"]))
+    assert out.recalibrated and not raw.recalibrated
+    assert np.allclose(out.std, expect, rtol=1e-4) and np.allclose(out.mean, raw.mean)
+    assert out.mean_std_norm == raw.mean_std_norm and out.ambiguous == raw.ambiguous

@@ -1,10 +1,12 @@
-"""`affcli eval` end to end: the tables of every input configuration (affcli/evaluation/tables.py)
-and the prediction figures (affcli/analysis/predictions.py) of one checkpoint, in one folder."""
+"""`affcli eval` end to end: the tables of every input configuration (affcli/evaluation/tables.py),
+the calibration of the predicted std (affcli/analysis/calibration_report.py) and the prediction
+figures (affcli/analysis/predictions.py) of one checkpoint, in one folder."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
+from affcli.analysis.calibration_report import calibration, write_calibration
 from affcli.analysis.predictions import plot_predictions
 from affcli.errors import InputError
 from affcli.evaluation.evaluator import EVAL_OBS
@@ -24,7 +26,10 @@ def run_eval(path: Path, out: Path, split: str = "test", dataset: Path | None = 
         if unknown:
             raise InputError(f"--plot-given: unknown channel(s) {unknown}; this model has {names}")
     res = evaluate_target(target, draws)
+    res.calibration = calibration(target, draws)
     files = write_result(res, out)
+    if res.calibration is not None:
+        files += write_calibration(res.calibration, res.meta, out)
     for given in plot_given if plot_given is not None else [["object"], names]:
         files.append(plot_predictions(target, list(given), out / f"predictions-{config_name(given)}.png"))
     return res, files

@@ -8,7 +8,8 @@ from typing import Optional
 import typer
 
 HELP = ("Errors of every generated channel for every input configuration on held-out tuples "
-        "(table.md/json/csv, mean ± std over draws) and prediction figures.")
+        "(table.md/json/csv, mean ± std over draws), the calibration of the predicted std "
+        "(calibration.md/json/png) and prediction figures.")
 
 
 def eval_(
@@ -38,4 +39,8 @@ def eval_(
         from affcli.cli.console import print_markdown
 
         print_markdown(result_markdown(res))
+        if res.calibration is not None:
+            from affcli.analysis.calibration_report import calibration_markdown
+
+            print_markdown(calibration_markdown(res.calibration, res.meta))
         print("wrote " + ", ".join(str(f) for f in files))

@@ -66,9 +66,14 @@ class EvalResult:
 
     meta: dict  # checkpoint, model, scenario, split, draws, channels, units
     groups: dict[str, dict[str, dict[str, dict[str, float]]]]  # {"all": {"object": {"effect": {mean, std, n}}}}
+    calibration: dict | None = None  # `affcli eval`'s calibration of the std (analysis/calibration_report.py)
 
     def to_json(self) -> dict:
-        return {**self.meta, "groups": self.groups, "generation": {g: generation_errors(t) for g, t in self.groups.items()}}
+        out = {**self.meta, "groups": self.groups, "generation": {g: generation_errors(t) for g, t in self.groups.items()}}
+        if self.calibration is not None:
+            out["calibration"] = {c: {k: {m: v for m, v in st.items() if m not in ("levels", "observed")} for k, st in both.items()}
+                                  for c, both in self.calibration["channels"].items()}
+        return out
 
 
 def generation_errors(table: dict) -> dict[str, float]:
