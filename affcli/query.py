@@ -24,9 +24,9 @@ from affcli import checkpoint
 from affcli.errors import InputError
 from affcli.model.std_map import IDENTITY, StdMap
 from affcli.io import MAX_T, as_observation, atomic_write_text, check_finite, output_dir, write_image_png, write_npy
+from affcli.model.batch import Batch
 from affcli.model.blend import agent_columns, blend_weights
-from affcli.model.cnmp import BlendedCNMP
-from affcli.model.kinds import BLENDED
+from affcli.model.kinds import BLENDED, build_model
 
 
 @dataclass
@@ -86,13 +86,14 @@ class Prediction:
 
 
 class Predictor:
+    """Any model kind: ours (with its std, ambiguity flag and modes) or a baseline (the concatenation
+    model, or nearest-neighbour retrieval, whose std is zero and which has no flag)."""
+
     def __init__(self, ckpt: checkpoint.Checkpoint):
         rec = ckpt.record
-        if rec.model_kind != BLENDED:
-            raise InputError(f"checkpoint {ckpt.path}: model kind {rec.model_kind!r} is a baseline; query serves "
-                             "the blended CNMP (evaluate baselines with `affcli eval`)")
         self.channels, self.norm = rec.channels, rec.norm
-        self.model = BlendedCNMP(self.channels, rec.model)
+        self.kind = rec.model_kind
+        self.model = build_model(rec.model_kind, rec.channels, rec.model, rec.baseline, rec.knn_size)
         checkpoint.load_weights(self.model, ckpt)
         self.model.eval()
         self.path = ckpt.path
@@ -180,9 +181,15 @@ class Predictor:
             if "object" in g:
                 image[b, 0] = torch.from_numpy(self.norm.norm("object", g["object"][..., None])[..., 0])
         grid = torch.linspace(0.0, 1.0, int(T)).view(1, -1, 1).expand(B, -1, -1) if T > 1 else torch.ones(B, 1, 1)
-        latent = self.model.encode(image, obs_t, obs_y, obs_mask, torch.from_numpy(w))
-        modes = self.model.decode_modes(latent, {c: grid for c in self.channels.traj}, want)
-        pred = {c: m.point() for c, m in modes.items()}
+        if self.kind == BLENDED:
+            latent = self.model.encode(image, obs_t, obs_y, obs_mask, torch.from_numpy(w))
+            modes = self.model.decode_modes(latent, {c: grid for c in self.channels.traj}, want)
+            pred = {c: m.point() for c, m in modes.items()}
+        else:  # a baseline reads the same inputs as a batch (targets: the grid; no target values)
+            targets = {c: torch.zeros(B, grid.shape[1], d) for c, d in self.channels.traj.items()}
+            batch = Batch(image, obs_t, obs_y, obs_mask, {c: grid for c in self.channels.traj}, targets,
+                          torch.ones(B, len(self.names)), torch.from_numpy(w))
+            modes, pred = {}, self.model.predict(batch, want)
         results = []
         for b, g in enumerate(checked):
             outputs = {}
@@ -196,7 +203,7 @@ class Predictor:
                 if c == "object":
                     mean, std = mean[..., 0], std[..., 0]
                 res = ChannelResult(mean, std, float(std.mean()), std_norm, self.thresholds.get(c), c in self.std_maps)
-                if modes[c].mean.shape[1] > 1:
+                if c in modes and modes[c].mean.shape[1] > 1:
                     gate = modes[c].weight[b].numpy()
                     order = np.argsort(-gate, kind="stable")
                     alt = modes[c].mean[b].numpy()[order]  # (K, n, d) or (K, 1, H, W)

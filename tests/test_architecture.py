@@ -29,8 +29,9 @@ LAYERS = [
     {"run_record"},
     {"checkpoint"},
     {"evaluation", "query"},
-    {"analysis", "collect", "train"},
+    {"analysis", "collect", "train", "pick"},
     {"transfer", "imitation"},
+    {"execution"},
     {"report"},
     {"cli"},
 ]

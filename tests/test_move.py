@@ -112,6 +112,14 @@ def test_start_state_rebuilds(small_move):
             np.testing.assert_array_equal(render_depth(world, camera(m["config"])), s.read("depth", [row])[0])
 
 
+def test_a_recorded_action_executed_reproduces_its_rollout(small_move):
+    from test_execute import replayed
+
+    res = replayed(small_move[0])
+    assert all(a == b for a, b, _ in res), res
+    assert np.median([r for *_, r in res]) < 0.005  # m, with the duration read from the trajectory itself
+
+
 def test_one_or_two_workers_same(tmp_path):
     """Strike calibration is cached per worker process; the data must not depend on it."""
     one, two = tmp_path / "one.zarr", tmp_path / "two.zarr"

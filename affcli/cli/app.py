@@ -10,6 +10,7 @@ from affcli import __version__
 from affcli.cli import collect as collect_cmd
 from affcli.cli import dataset as dataset_cmd
 from affcli.cli import eval as eval_cmd
+from affcli.cli import execute as execute_cmd
 from affcli.cli import imitate as imitate_cmd
 from affcli.cli import query as query_cmd
 from affcli.cli import report as report_cmd
@@ -43,6 +44,7 @@ app.command("train", help=train_cmd.HELP)(train_cmd.train)
 app.command("query", help=query_cmd.HELP)(query_cmd.query)
 app.command("transfer", help=transfer_cmd.HELP)(transfer_cmd.transfer)
 app.command("imitate", help=imitate_cmd.HELP)(imitate_cmd.imitate)
+app.command("execute", help=execute_cmd.HELP)(execute_cmd.execute)
 app.command("eval", help=eval_cmd.HELP)(eval_cmd.eval_)
 app.command("report", help=report_cmd.HELP)(report_cmd.report)
 app.add_typer(dataset_cmd.app, name="dataset", help="Inspect, validate and plot a dataset store.")

@@ -16,12 +16,11 @@ from pathlib import Path
 import numpy as np
 
 from affcli.errors import InputError
+# the playback duration read from a generated trajectory (and its setting) lives with the move
+# scenario, whose `execute` plays any action with it
+from affcli.sim.scenarios.move import REST_FRACTION, playback_duration  # noqa: F401 (re-exported)
 
 AGENT = "xarm7"
-# The arm is at rest once its per-sample joint change stays below this share of its peak. A setting
-# of the duration estimator, not of the scenario, so it has no TOML counterpart (its accuracy on the
-# recorded robot rollouts: docs/imitation.md, step 5).
-REST_FRACTION = 0.25
 
 
 @dataclass
@@ -148,32 +147,6 @@ def clip_to_limits(q: np.ndarray, lower: np.ndarray, upper: np.ndarray, names: l
 
 
 # -- duration ---------------------------------------------------------------------------------------
-def playback_duration(q: np.ndarray, cfg: dict) -> float:
-    """Duration (s) of a move rollout whose action on normalised time is q (T, 8); `cfg` is the move
-    scenario's config (a demo store's manifest `config`, or `load_config("move")`).
-
-    A move rollout ends with the arm at rest for [motion] wait seconds, so D = wait / (1 - t_rest),
-    where t_rest is when the arm's per-sample joint change falls below REST_FRACTION of its peak for
-    good (interpolated between samples: one sample is 1% of the rollout). The result is bounded by
-    the shortest rollout (approach + descend + the shortest action + wait) and by twice the longest
-    push, so that a trajectory that never rests cannot ask for an absurd duration."""
-    m = cfg["motion"]
-    T = len(q)
-    step = np.abs(np.diff(q[:, :-1], axis=0)).max(axis=1)  # (T-1,) rad per sample, arm joints
-    level = REST_FRACTION * max(float(step.max()), 1e-9)
-    moving = np.flatnonzero(step > level)
-    k = int(moving[-1]) if len(moving) else 0
-    # the change crosses `level` between interval k (above) and k + 1 (below); intervals sit at
-    # their midpoints (k + 0.5) / (T - 1)
-    nxt = float(step[k + 1]) if k + 1 < len(step) else 0.0
-    frac = (float(step[k]) - level) / max(float(step[k]) - nxt, 1e-12)
-    t_rest = min((k + 0.5 + min(max(frac, 0.0), 1.0)) / (T - 1), 1.0 - 1e-3)
-    fixed = m["approach"] + m["descend"] + m["wait"]
-    longest = fixed + (max(cfg["targets"]["distance"]) + m["standoff"]) / m["push_speed"]
-    shortest = fixed + min(m["calibration_strokes"])
-    return float(min(max(m["wait"] / (1.0 - t_rest), shortest), 2.0 * longest))
-
-
 # -- generation -------------------------------------------------------------------------------------
 def generate(predictor, givens: list[dict], cfg: dict, limits=None) -> list[Generated]:
     """The xArm action for each `given` (object image + effect observations), in one batched pass:

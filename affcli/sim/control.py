@@ -348,17 +348,18 @@ class Agent:
         goal, _ = self.ik.solve(np.asarray(pos) + np.asarray(shift), quat, self.q_cmd)
         self.run(np.linspace(self.q_cmd - self.q_plan, goal - self.q_plan, 20), None, duration, reflex=True)
 
-    def replay(self, action: np.ndarray, duration: float, measured: bool = False) -> None:
+    def replay(self, action: np.ndarray, duration: float, measured: bool = False, guard=None) -> None:
         """Follow a recorded or generated action ((n, dof): arm joints + gripper closure, evenly spread
         over `duration` s). A commanded action is played as it is: the controller's targets again.
         A measured one (`measured`) is what the arm did, and position control follows a moving target
         with a first-order lag of dt / POSITION_GAIN (42 ms): played as plain targets, it would come
         out lagged twice, and a strike's peak speed with it. So the command leads the path by that lag
-        (velocity feed-forward), and the arm moves as recorded."""
+        (velocity feed-forward), and the arm moves as recorded. `guard` as in `run`: once it trips,
+        the arm is held where it is for the rest of the action (the gripper still follows it)."""
         q = np.asarray(action, dtype=float)
         lead = self.world.dt / POSITION_GAIN if measured else 0.0
         velocity = np.gradient(q[:, :-1], duration / max(len(q) - 1, 1), axis=0) if len(q) > 1 else 0.0 * q[:, :-1]
-        self.run(q[:, :-1] + lead * velocity, None, duration, closure_path=q[:, -1])
+        self.run(q[:, :-1] + lead * velocity, None, duration, guard=guard, closure_path=q[:, -1])
 
     def move_to(self, pos, quat, duration: float, n_way: int = 20, closure_to: float | None = None, guard=None, smooth: bool = True) -> float:
         """Straight-line TCP motion; returns the IK position error at the goal (m)."""

@@ -7,6 +7,12 @@ fixed order) and `run(world, cfg, item, rng, agents) -> Rollout` (one rollout, r
 loads an AgentSpec into the world). Optional: `EXTRAS` {name: per-row shape} of scenario arrays,
 `TUPLE_BY` (the keys that form one affordance tuple, default object and outcome) and
 `manifest_entries(cfg) -> dict` (extra manifest tables, e.g. roll's direction names).
+
+Executing a given action (affcli/execution/): `execute(world, cfg, item, rng, agents, action) -> Rollout`
+rebuilds the start state of `item` from `rng` (a stored rollout's own seed gives its start exactly:
+`run` draws the start first), plays `action` ((T, dof) of item's agent on normalised time) instead of
+the script, guarded like the script, and measures it as `run` does. `item_extras(extras) -> dict`
+(optional) reads the plan item's further keys back from a stored row.
 """
 
 from __future__ import annotations

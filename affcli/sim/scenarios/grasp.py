@@ -17,6 +17,10 @@ SHAPES = ("box", "cylinder", "cross")  # upright cylinders; the cross is the non
 ACTIONS = ["grasp"]
 EFFECT = {"name": "object_displacement", "units": "m", "dim": 3}
 EXTRAS = {"object_pose": (4,), **CONTACT_EXTRAS}  # object start (x, y, z, yaw); contact forces
+# an executed action's guard watches the hand while its commanded closure is below this (open): once
+# the fingers close they squeeze the object on purpose (on the T-point action the closing ramp starts
+# one sample, about 1 % of the rollout, before the fingers move)
+OPEN = 0.05
 
 
 # the config's keys (common.COMMON adds scenario, agents, rollouts_per_object, T, image_size, camera):
@@ -79,44 +83,76 @@ def plan(cfg: dict) -> list[dict]:
     ]
 
 
+class _Scene:
+    """A grasp rollout's start state, its agent with the sensors and pads, and its plan: shared by the
+    scripted rollout (`run`) and by an executed action (`execute`), so both are set up and measured alike."""
+
+    def __init__(self, world, cfg: dict, item: dict, rng: np.random.Generator, agents) -> None:
+        from affcli.sim.control import Agent
+
+        p = self.p = world.p
+        obj = cfg["objects"][item["object"]]
+        self.m = m = cfg["motion"]
+        pos, self.yaw = object_start(cfg, rng, obj)
+        self.body = create_object(world, obj, pos, p.getQuaternionFromEuler([0, 0, self.yaw]))
+        world.step(24)  # let contacts settle before the picture
+        self.depth = render_depth(world, camera(cfg))
+        self.start = np.array(p.getBasePositionAndOrientation(self.body)[0])
+
+        self.agent: Agent = agents(get_agent(item["agent"]))
+        self.contact = watch(self.agent, self.body)
+        # rubber fingertip pads: a compliant contact, as on the real hands (a rigid one turns a
+        # fingertip landing at guarded speed into a one-step impulse that no real sensor reads)
+        pads = cfg["pads"]
+        for link in self.agent.pad_links:
+            p.changeDynamics(self.agent.body, link, contactStiffness=pads["contact_stiffness"],
+                             contactDamping=pads["contact_damping"], physicsClientId=world.cid)
+        self.effect: list[np.ndarray] = []
+        self.agent.tick_hooks.append(lambda: self.effect.append(np.array(p.getBasePositionAndOrientation(self.body)[0]) - self.start))
+
+        top = float(p.getAABB(self.body)[1][2])  # the object's top as the scene shows it (a depth camera would)
+        self.quat = down_quat(p, self.yaw)  # fingers aligned with the object's faces
+        self.above = [self.start[0], self.start[1], top + m["clearance"]]
+        ap = cfg["agent_params"][item["agent"]]
+        self.grasp = [self.start[0], self.start[1], max(ap["tcp_height"], top - ap["grasp_depth"])]  # as deep as the fingers reach
+        self.band = [top + m["guard_margin"], max(top - m["guard_margin"], self.grasp[2])]  # where the top may be met
+
+    @property
+    def duration(self) -> float:
+        """s, the whole scripted plan (its time base): approach, descent, the guarded band at
+        guarded_speed, the grasp descent, settle, close, lift and hold."""
+        m = self.m
+        return (m["approach"] + m["descend"] + (self.band[0] - self.band[1]) / m["guarded_speed"] + m["grasp_descend"]
+                + m["settle"] + m["close"] + m["lift"] + m["hold"])
+
+    def guard(self, _agent) -> bool:
+        """The guarded move's stop: the hand pressing on the object harder than guard_force."""
+        return self.contact.force_now() > self.m["guard_force"]
+
+    def measured(self) -> Rollout:
+        """The rollout as recorded: lifted when the object rose past lifted_threshold, held by two pads."""
+        p, m = self.p, self.m
+        rise = float(p.getBasePositionAndOrientation(self.body)[0][2] - self.start[2])
+        held = len(self.agent.pad_contacts(self.body)) >= 2
+        outcome = OUTCOMES.index("lifted") if (rise > m["lifted_threshold"] and held) else OUTCOMES.index("not_lifted")
+        commanded, measured = self.agent.recorded_actions()
+        return Rollout(
+            effect=np.array(self.effect), action=commanded, measured=measured, depth=self.depth, outcome=outcome,
+            extras={"object_pose": np.array([*self.start, self.yaw], dtype=np.float32), **self.contact.extras()},
+        )
+
+
 def run(world, cfg: dict, item: dict, rng: np.random.Generator, agents) -> Rollout:
-    from affcli.sim.control import Agent
-
-    p = world.p
-    obj = cfg["objects"][item["object"]]
-    m = cfg["motion"]
-    pos, yaw = object_start(cfg, rng, obj)
-    body = create_object(world, obj, pos, p.getQuaternionFromEuler([0, 0, yaw]))
-    world.step(24)  # let contacts settle before the picture
-    depth = render_depth(world, camera(cfg))
-    start = np.array(p.getBasePositionAndOrientation(body)[0])
-
-    agent: Agent = agents(get_agent(item["agent"]))
-    contact = watch(agent, body)
-    # rubber fingertip pads: a compliant contact, as on the real hands (a rigid one turns a
-    # fingertip landing at guarded speed into a one-step impulse that no real sensor reads)
-    pads = cfg["pads"]
-    for link in agent.pad_links:
-        p.changeDynamics(agent.body, link, contactStiffness=pads["contact_stiffness"],
-                         contactDamping=pads["contact_damping"], physicsClientId=world.cid)
-    effect: list[np.ndarray] = []
-    agent.tick_hooks.append(lambda: effect.append(np.array(p.getBasePositionAndOrientation(body)[0]) - start))
-
-    top = float(p.getAABB(body)[1][2])  # the object's top as the scene shows it (a depth camera would)
-    quat = down_quat(p, yaw)  # fingers aligned with the object's faces
-    above = [start[0], start[1], top + m["clearance"]]
-    ap = cfg["agent_params"][item["agent"]]
-    grasp = [start[0], start[1], max(ap["tcp_height"], top - ap["grasp_depth"])]  # as deep as the fingers reach
-    band = [top + m["guard_margin"], max(top - m["guard_margin"], grasp[2])]  # where the top may be met
-    agent.move_to(above, quat, m["approach"], closure_to=0.0)
+    sc = _Scene(world, cfg, item, rng, agents)
+    agent, m, quat, grasp, band = sc.agent, sc.m, sc.quat, sc.grasp, sc.band
+    agent.move_to(sc.above, quat, m["approach"], closure_to=0.0)
     agent.move_to([*grasp[:2], band[0]], quat, m["descend"])
     # the guarded part: fingers that land on the top of an object wider than the hand opens stop
     # there at guard_force, as a real arm's force-limited move does, instead of pressing it into the
     # table; the grasp then closes where the hand stopped (on nothing) and the lift follows. The band
     # about the top is crossed slowly, at constant speed: the impact of a rigid fingertip grows with speed
-    guard = lambda _: contact.force_now() > m["guard_force"]  # noqa: E731
     tripped = []
-    trip = lambda a: guard(a) and not tripped.append(True)  # noqa: E731
+    trip = lambda a: sc.guard(a) and not tripped.append(True)  # noqa: E731
     agent.move_to([*grasp[:2], band[1]], quat, (band[0] - band[1]) / m["guarded_speed"], n_way=10, smooth=False, guard=trip)
     # the same plan whether or not the hand was stopped (the commanded action is the motion asked
     # for; the guard and the back-off are the controller's reflexes, which the measured action shows)
@@ -126,12 +162,16 @@ def run(world, cfg: dict, item: dict, rng: np.random.Generator, agents) -> Rollo
     agent.grip(1.0, m["close"])  # fingers close to contact, then squeeze with the motor's bounded force
     agent.move_to([grasp[0], grasp[1], grasp[2] + m["lift_height"]], quat, m["lift"])
     agent.wait(m["hold"])
+    return sc.measured()
 
-    rise = float(p.getBasePositionAndOrientation(body)[0][2] - start[2])
-    held = len(agent.pad_contacts(body)) >= 2
-    outcome = OUTCOMES.index("lifted") if (rise > m["lifted_threshold"] and held) else OUTCOMES.index("not_lifted")
-    commanded, measured = agent.recorded_actions()
-    return Rollout(
-        effect=np.array(effect), action=commanded, measured=measured, depth=depth, outcome=outcome,
-        extras={"object_pose": np.array([start[0], start[1], start[2], yaw], dtype=np.float32), **contact.extras()},
-    )
+
+def execute(world, cfg: dict, item: dict, rng: np.random.Generator, agents, action: np.ndarray) -> Rollout:
+    """Play `action` ((T, dof) of item's agent on normalised time, over the scripted plan's duration
+    for this object and agent) from the start state of `item` drawn from `rng` (a stored rollout's
+    seed rebuilds it), instead of the scripted grasp; measured as `run` measures. Guarded like the
+    script: while the commanded hand is still open (closure below OPEN), a press on the object above guard_force stops the
+    arm where it is for the rest of the action (a protective stop; the hand still closes as
+    commanded), so a generated grasp cannot press an object into the table either."""
+    sc = _Scene(world, cfg, item, rng, agents)
+    sc.agent.replay(action, sc.duration, guard=lambda a: a.closure_cmd < OPEN and sc.guard(a))
+    return sc.measured()

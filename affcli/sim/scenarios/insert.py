@@ -80,71 +80,108 @@ def rod_agent(cfg: dict):
     return with_tool(spec, link)
 
 
-def run(world, cfg: dict, item: dict, rng: np.random.Generator, agents) -> Rollout:
-    p = world.p
-    obj = cfg["objects"][item["object"]]
-    m, n, rod = cfg["motion"], cfg["noise"], cfg["rod"]
-    xy = rng.uniform(-n["xy"], n["xy"], size=2)
-    yaw = float(rng.uniform(-n["yaw"], n["yaw"]))
-    plate = create_object(world, obj, [xy[0], xy[1], 0.0])
-    plate_top = obj["depth"]
-    depth = render_depth(world, camera(cfg))
+class _Scene:
+    """An insert rollout's start state: the plate, the picture, the UR10 holding the rod at home with
+    its wrist force/torque sensor and compliant contacts. Shared by the scripted rollout (`run`) and
+    an executed action (`execute`), so that both are set up, guarded and measured alike."""
 
-    agent = agents(rod_agent(cfg))
-    contact = watch(agent, plate)
-    palm_joint = agent.joints["affcli_mount_0"].index  # tool0 -> hand: where the wrist F/T sensor sits
-    p.enableJointForceTorqueSensor(agent.body, palm_joint, True, physicsClientId=world.cid)
-    rod_link = agent.links["rod"]
-    # a compliant contact (the rod's rubber tip and the wrist's own give): with a rigid contact one
-    # 4 ms physics step at descent speed already reads as a 300 N impulse, which no real guarded move sees
-    soft = dict(contactStiffness=rod["contact_stiffness"], contactDamping=rod["contact_damping"], physicsClientId=world.cid)
-    p.changeDynamics(agent.body, rod_link, **soft)
-    for link in range(-1, p.getNumJoints(plate, physicsClientId=world.cid)):
-        p.changeDynamics(plate, link, **soft)
+    def __init__(self, world, cfg: dict, item: dict, rng: np.random.Generator, agents) -> None:
+        p = self.p = world.p
+        self.world, self.cfg = world, cfg
+        obj = cfg["objects"][item["object"]]
+        self.m, n, self.rod = m, n, rod = cfg["motion"], cfg["noise"], cfg["rod"]
+        self.xy = xy = rng.uniform(-n["xy"], n["xy"], size=2)
+        self.yaw = float(rng.uniform(-n["yaw"], n["yaw"]))
+        plate = create_object(world, obj, [xy[0], xy[1], 0.0])
+        self.plate_top = obj["depth"]
+        self.depth = render_depth(world, camera(cfg))
 
-    def tip_height() -> float:
-        st = p.getLinkState(agent.body, rod_link, computeForwardKinematics=True, physicsClientId=world.cid)
-        return float(st[4][2] - rod["length"] / 2.0)  # rod hangs straight down
+        self.agent = agent = agents(rod_agent(cfg))
+        self.contact = watch(agent, plate)
+        self.palm_joint = agent.joints["affcli_mount_0"].index  # tool0 -> hand: where the wrist F/T sensor sits
+        p.enableJointForceTorqueSensor(agent.body, self.palm_joint, True, physicsClientId=world.cid)
+        self.rod_link = agent.links["rod"]
+        # a compliant contact (the rod's rubber tip and the wrist's own give): with a rigid contact one
+        # 4 ms physics step at descent speed already reads as a 300 N impulse, which no real guarded move sees
+        soft = dict(contactStiffness=rod["contact_stiffness"], contactDamping=rod["contact_damping"], physicsClientId=world.cid)
+        p.changeDynamics(agent.body, self.rod_link, **soft)
+        for link in range(-1, p.getNumJoints(plate, physicsClientId=world.cid)):
+            p.changeDynamics(plate, link, **soft)
+        self.quat = down_quat(p, self.yaw)
+        self.aim = rng.uniform(-n["aim"], n["aim"], size=2)
+        agent.reset_pose(agent.spec.home, 1.0)  # fingers closed around the rod
+        world.step(1)
+        self.offset = agent.tcp_pose()[0][2] - self.tip_height()  # tcp height above the tip
+        self.goal_xy = [xy[0] + self.aim[0], xy[1] + self.aim[1]]
+        self.effect: list[np.ndarray] = []
+        self.acc: list[np.ndarray] = []
+        self.lowest = np.inf
 
-    def wrist_force() -> np.ndarray:
-        f_local = np.array(p.getJointState(agent.body, palm_joint, physicsClientId=world.cid)[2][:3])
-        orn = p.getLinkState(agent.body, agent.links["bh_palm"], physicsClientId=world.cid)[5]
+    def tip_height(self) -> float:
+        st = self.p.getLinkState(self.agent.body, self.rod_link, computeForwardKinematics=True, physicsClientId=self.world.cid)
+        return float(st[4][2] - self.rod["length"] / 2.0)  # rod hangs straight down
+
+    def wrist_force(self) -> np.ndarray:
+        p, agent = self.p, self.agent
+        f_local = np.array(p.getJointState(agent.body, self.palm_joint, physicsClientId=self.world.cid)[2][:3])
+        orn = p.getLinkState(agent.body, agent.links["bh_palm"], physicsClientId=self.world.cid)[5]
         R = np.array(p.getMatrixFromQuaternion(orn)).reshape(3, 3)
         return R @ f_local
 
-    quat = down_quat(p, yaw)
-    aim = rng.uniform(-n["aim"], n["aim"], size=2)
-    agent.reset_pose(agent.spec.home, 1.0)  # fingers closed around the rod
-    world.step(1)
-    tcp_z = agent.tcp_pose()[0][2]
-    offset = tcp_z - tip_height()  # tcp height above the tip
-    goal_xy = [xy[0] + aim[0], xy[1] + aim[1]]
-    agent.move_to([*goal_xy, m["start_height"] + offset], quat, m["approach"])
-    tare = wrist_force()  # a real F/T sensor is zeroed before the guarded move
-    effect: list[np.ndarray] = []
-    # the sensor reports the mean over each control period (reading only the last physics step
-    # would alias single-step contact impulses into the signal)
-    acc: list[np.ndarray] = []
-    agent.substep_hooks.append(lambda: acc.append(wrist_force()))
+    def start_recording(self) -> None:
+        """From here on the action and the effect are recorded (the descent: what the force responds
+        to): a real F/T sensor is zeroed first, and it reports the mean over each control period
+        (reading only the last physics step would alias single-step contact impulses into the signal)."""
+        tare = self.tare = self.wrist_force()
+        self.agent.substep_hooks.append(lambda: self.acc.append(self.wrist_force()))
 
-    def read_sensor() -> None:
-        effect.append(np.mean(acc, axis=0) - tare)
-        acc.clear()
+        def read_sensor() -> None:
+            self.effect.append(np.mean(self.acc, axis=0) - tare)
+            self.acc.clear()
 
-    agent.tick_hooks.append(read_sensor)
-    agent.clear_recording()  # the action is the descent: what the force responds to
-    lowest = [np.inf]
+        self.agent.tick_hooks.append(read_sensor)
+        self.agent.clear_recording()
 
-    def guard(a) -> bool:
-        lowest[0] = min(lowest[0], tip_height())
-        return bool(np.linalg.norm(acc[-1] - tare) > m["force_limit"])
+    def guard(self, _agent) -> bool:
+        """The guarded descent's stop (the wrist force above force_limit); tracks the rod's lowest tip."""
+        self.lowest = min(self.lowest, self.tip_height())
+        return bool(np.linalg.norm(self.acc[-1] - self.tare) > self.m["force_limit"])
 
-    agent.move_to([*goal_xy, m["end_height"] + offset], quat, m["descend"], n_way=40, guard=guard, smooth=False)
-    agent.wait(m["hold"])
-    inserted = lowest[0] < plate_top - m["inserted_depth"]
-    commanded, measured = agent.recorded_actions()
-    return Rollout(
-        effect=np.array(effect), action=commanded, measured=measured, depth=depth,
-        outcome=OUTCOMES.index("inserted" if inserted else "not_inserted"),
-        extras={"object_pose": np.array([xy[0], xy[1], 0.0, yaw]), "tip_depth": np.array([lowest[0]]), **contact.extras()},
-    )
+    def measured(self) -> Rollout:
+        """The rollout as recorded: inserted when the tip went inserted_depth below the plate's top."""
+        inserted = self.lowest < self.plate_top - self.m["inserted_depth"]
+        commanded, measured = self.agent.recorded_actions()
+        return Rollout(
+            effect=np.array(self.effect), action=commanded, measured=measured, depth=self.depth,
+            outcome=OUTCOMES.index("inserted" if inserted else "not_inserted"),
+            extras={"object_pose": np.array([self.xy[0], self.xy[1], 0.0, self.yaw]), "tip_depth": np.array([self.lowest]),
+                    **self.contact.extras()},
+        )
+
+
+def run(world, cfg: dict, item: dict, rng: np.random.Generator, agents) -> Rollout:
+    sc = _Scene(world, cfg, item, rng, agents)
+    m = sc.m
+    sc.agent.move_to([*sc.goal_xy, m["start_height"] + sc.offset], sc.quat, m["approach"])
+    sc.start_recording()
+    sc.agent.move_to([*sc.goal_xy, m["end_height"] + sc.offset], sc.quat, m["descend"], n_way=40, guard=sc.guard, smooth=False)
+    sc.agent.wait(m["hold"])
+    return sc.measured()
+
+
+def execute(world, cfg: dict, item: dict, rng: np.random.Generator, agents, action: np.ndarray) -> Rollout:
+    """Play `action` ((T, dof) of the UR10 on normalised time: the descent and the hold, as recorded)
+    from the start state of `item` drawn from `rng` (a stored rollout's seed rebuilds it): the arm
+    first goes in joint space to the action's first sample over [motion] approach s (the approach is
+    not part of the recorded action), then plays it over descend + hold s with the script's force
+    guard; measured as `run` measures."""
+    sc = _Scene(world, cfg, item, rng, agents)
+    m, agent = sc.m, sc.agent
+    # rest to rest (a cosine profile), as the scripted approach: the sensor is zeroed at its end, and
+    # an arm still lagging behind a constant-speed joint move would zero it off by ~10 N
+    s = (1.0 - np.cos(np.linspace(0.0, np.pi, 20)))[:, None] / 2.0
+    q0, q1 = np.asarray(agent.q_plan, dtype=float), np.asarray(action[0, :-1], dtype=float)
+    agent.run(q0 + s * (q1 - q0), None, m["approach"])
+    sc.start_recording()
+    agent.replay(action, m["descend"] + m["hold"], guard=sc.guard)
+    return sc.measured()

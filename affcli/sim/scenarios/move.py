@@ -220,6 +220,31 @@ def sample_task(cfg: dict, rng: np.random.Generator, obj: dict) -> tuple[np.ndar
     return pos, yaw, heading, distance
 
 
+def _scene(world, cfg: dict, obj: dict, pos, yaw: float, heading: float, distance: float):
+    """A fresh world with the object at its start and the target: (body, settled start (3,), depth
+    image, push direction (2,), target (3,))."""
+    body, start = start_state(world, obj, [*pos, yaw])
+    depth = render_depth(world, camera(cfg))
+    d = np.array([math.cos(heading), math.sin(heading)])
+    return body, start, depth, d, np.array([*(start[:2] + distance * d), start[2]])
+
+
+def _measured(cfg: dict, item: dict, pose, depth, target, rec, action, measured) -> Rollout:
+    """The rollout as recorded: reached when the object ends within reach_tolerance of the target."""
+    err = float(np.linalg.norm(rec.position()[:2] - target[:2]))
+    return Rollout(
+        effect=np.array(rec.effect), action=action, measured=measured, depth=depth,
+        outcome=OUTCOMES.index("reached" if err <= cfg["motion"]["reach_tolerance"] else "missed"),
+        extras={
+            "target": target.astype(np.float32),
+            "object_pose": np.asarray(pose, dtype=np.float32),
+            "final_error": np.array([err], dtype=np.float32),
+            "split": np.array([item["split"]], dtype=np.float32),
+            **rec.contact_extras(),
+        },
+    )
+
+
 def run(world, cfg: dict, item: dict, rng: np.random.Generator, agents) -> Rollout:
     obj = cfg["objects"][item["object"]]
     demo = item["action"] == "demo"
@@ -232,31 +257,64 @@ def run(world, cfg: dict, item: dict, rng: np.random.Generator, agents) -> Rollo
     strength = None
     if obj["action"] == "strike":
         strength = calibration(world, cfg, obj, agents, demo).control(obj, heading, distance)
-    body, start = start_state(world, obj, [*pos, yaw])  # a fresh world: calibration runs may have used it
-    depth = render_depth(world, camera(cfg))
-    d = np.array([math.cos(heading), math.sin(heading)])
-    target = np.array([*(start[:2] + distance * d), start[2]])
-
+    # a fresh world: calibration runs may have used it
+    body, start, depth, d, target = _scene(world, cfg, obj, pos, yaw, heading, distance)
     if demo:
         rec = experimenter(world, cfg, obj, body, start, d, target, strength)
         action = measured = np.zeros((len(rec.effect), get_agent("xarm7").dof))
     else:
         rec, action, measured = recorded_rollout(
             agents, "xarm7", body, start, lambda agent: robot_move(agent, cfg, item["action"], obj, body, start, d, target, strength))
+    return _measured(cfg, item, [*pos, yaw], depth, target, rec, action, measured)
 
-    final = rec.position()
-    err = float(np.linalg.norm(final[:2] - target[:2]))
-    return Rollout(
-        effect=np.array(rec.effect), action=action, measured=measured, depth=depth,
-        outcome=OUTCOMES.index("reached" if err <= cfg["motion"]["reach_tolerance"] else "missed"),
-        extras={
-            "target": target.astype(np.float32),
-            "object_pose": np.array([*pos, yaw], dtype=np.float32),
-            "final_error": np.array([err], dtype=np.float32),
-            "split": np.array([item["split"]], dtype=np.float32),
-            **rec.contact_extras(),
-        },
-    )
+
+def item_extras(extras: dict) -> dict:
+    """The plan item's keys beyond agent, action and object, read back from a stored row's extras."""
+    return {"split": int(np.asarray(extras["split"]).ravel()[0])}
+
+
+def execute(world, cfg: dict, item: dict, rng: np.random.Generator, agents, action: np.ndarray) -> Rollout:
+    """Play `action` ((T, 8) of the xArm on normalised time, over its `playback_duration`) from the
+    start state and target of `item` drawn from `rng` (a stored rollout's seed rebuilds both), instead
+    of the scripted push or strike; measured as `run` measures."""
+    obj = cfg["objects"][item["object"]]
+    pos, yaw, heading, distance = sample_task(cfg, rng, obj)
+    body, start, depth, d, target = _scene(world, cfg, obj, pos, yaw, heading, distance)
+    rec, played, measured = recorded_rollout(agents, "xarm7", body, start,
+                                             lambda agent: agent.replay(action, playback_duration(action, cfg)))
+    return _measured(cfg, item, [*pos, yaw], depth, target, rec, played, measured)
+
+
+# The arm is at rest once its per-sample joint change stays below this share of its peak. A setting
+# of the duration estimator, not of the scenario, so it has no TOML counterpart (its accuracy on the
+# recorded robot rollouts: docs/imitation.md, step 5).
+REST_FRACTION = 0.25
+
+
+def playback_duration(q: np.ndarray, cfg: dict) -> float:
+    """Duration (s) of a move rollout whose action on normalised time is q (T, 8); `cfg` is the move
+    scenario's config (a demo store's manifest `config`, or `load_config("move")`).
+
+    A move rollout ends with the arm at rest for [motion] wait seconds, so D = wait / (1 - t_rest),
+    where t_rest is when the arm's per-sample joint change falls below REST_FRACTION of its peak for
+    good (interpolated between samples: one sample is 1% of the rollout). The result is bounded by
+    the shortest rollout (approach + descend + the shortest action + wait) and by twice the longest
+    push, so that a trajectory that never rests cannot ask for an absurd duration."""
+    m = cfg["motion"]
+    T = len(q)
+    step = np.abs(np.diff(q[:, :-1], axis=0)).max(axis=1)  # (T-1,) rad per sample, arm joints
+    level = REST_FRACTION * max(float(step.max()), 1e-9)
+    moving = np.flatnonzero(step > level)
+    k = int(moving[-1]) if len(moving) else 0
+    # the change crosses `level` between interval k (above) and k + 1 (below); intervals sit at
+    # their midpoints (k + 0.5) / (T - 1)
+    nxt = float(step[k + 1]) if k + 1 < len(step) else 0.0
+    frac = (float(step[k]) - level) / max(float(step[k]) - nxt, 1e-12)
+    t_rest = min((k + 0.5 + min(max(frac, 0.0), 1.0)) / (T - 1), 1.0 - 1e-3)
+    fixed = m["approach"] + m["descend"] + m["wait"]
+    longest = fixed + (max(cfg["targets"]["distance"]) + m["standoff"]) / m["push_speed"]
+    shortest = fixed + min(m["calibration_strokes"])
+    return float(min(max(m["wait"] / (1.0 - t_rest), shortest), 2.0 * longest))
 
 
 def start_state(world, obj: dict, pose) -> tuple[int, np.ndarray]:

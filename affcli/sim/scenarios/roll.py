@@ -147,14 +147,58 @@ def manifest_entries(cfg: dict) -> dict:
     return {"directions": list(DIRECTIONS)}
 
 
-def run(world, cfg: dict, item: dict, rng: np.random.Generator, agents) -> Rollout:
-    p, cid = world.p, world.cid
+def _start(world, cfg: dict, item: dict, rng: np.random.Generator):
+    """The rollout's start state, drawn from its own `rng` (the same draws for a collected rollout and
+    for an executed one): (object, pose (x, y, z, yaw), body, depth image, settled start (3,))."""
     obj = cfg["objects"][item["object"]]
-    m, act = cfg["motion"], cfg["actions"][item["action"]]
     pos, yaw = object_start(cfg, rng, obj)
     body = place_object(world, obj, [*pos, yaw])
     depth = render_depth(world, camera(cfg))
-    start = np.array(p.getBasePositionAndOrientation(body, physicsClientId=cid)[0])
+    start = np.array(world.p.getBasePositionAndOrientation(body, physicsClientId=world.cid)[0])
+    return obj, np.array([*pos, yaw]), body, depth, start
+
+
+def _measured(cfg: dict, item: dict, pose, depth, rec, action, measured) -> Rollout:
+    """The rollout as recorded: rolled when the object travels far enough after its last contact."""
+    rolled_dist = rec.travel_after_contact() if rec.last_contact is not None else 0.0
+    outcome = OUTCOMES.index("rolled" if rolled_dist > cfg["motion"]["rolled_threshold"] else "not_rolled")
+    return Rollout(
+        effect=np.array(rec.effect), action=action, measured=measured, depth=depth, outcome=outcome,
+        extras={
+            "direction": np.array([DIRECTIONS.index(item["direction"])], dtype=np.float32),
+            "object_pose": np.asarray(pose, dtype=np.float32),
+            "roll_distance": np.array([rolled_dist], dtype=np.float32),
+            **rec.contact_extras(),
+        },
+    )
+
+
+def item_extras(extras: dict) -> dict:
+    """The plan item's keys beyond agent, action and object, read back from a stored row's extras."""
+    return {"direction": DIRECTIONS[int(np.asarray(extras["direction"]).ravel()[0])]}
+
+
+def duration(cfg: dict, item: dict) -> float:
+    """s, the scripted rollout of `item`'s action: [motion] ready (actions with a ready pose), approach,
+    descend, push and wait (what `run` plays, so the time base of a recorded action)."""
+    m, act = cfg["motion"], cfg["actions"][item["action"]]
+    return ("ready" in act) * m["ready"] + m["approach"] + m["descend"] + m["push"] + m["wait"]
+
+
+def execute(world, cfg: dict, item: dict, rng: np.random.Generator, agents, action: np.ndarray) -> Rollout:
+    """Play `action` ((T, dof) of item's agent on normalised time, over `duration(cfg, item)`) from
+    the start state of `item` drawn from `rng` (a stored rollout's seed rebuilds its start), instead of
+    the scripted push; measured as `run` measures."""
+    obj, pose, body, depth, start = _start(world, cfg, item, rng)
+    rec, played, measured = recorded_rollout(agents, item["agent"], body, start,
+                                             lambda agent: agent.replay(action, duration(cfg, item)))
+    return _measured(cfg, item, pose, depth, rec, played, measured)
+
+
+def run(world, cfg: dict, item: dict, rng: np.random.Generator, agents) -> Rollout:
+    p, cid = world.p, world.cid
+    m, act = cfg["motion"], cfg["actions"][item["action"]]
+    obj, pose, body, depth, start = _start(world, cfg, item, rng)
 
     d = np.array(DIRECTION_VECTORS[item["direction"]])
     quat = tilted(p, hand_quat(p, act["pose"], heading_of(d) + math.radians(act["yaw_offset_deg"])), heading_of(d),
@@ -186,15 +230,4 @@ def run(world, cfg: dict, item: dict, rng: np.random.Generator, agents) -> Rollo
         agent.wait(m["wait"])
 
     rec, action, measured = recorded_rollout(agents, item["agent"], body, start, push)
-
-    rolled_dist = rec.travel_after_contact() if rec.last_contact is not None else 0.0
-    outcome = OUTCOMES.index("rolled" if rolled_dist > m["rolled_threshold"] else "not_rolled")
-    return Rollout(
-        effect=np.array(rec.effect), action=action, measured=measured, depth=depth, outcome=outcome,
-        extras={
-            "direction": np.array([DIRECTIONS.index(item["direction"])], dtype=np.float32),
-            "object_pose": np.array([*pos, yaw], dtype=np.float32),
-            "roll_distance": np.array([rolled_dist], dtype=np.float32),
-            **rec.contact_extras(),
-        },
-    )
+    return _measured(cfg, item, pose, depth, rec, action, measured)
