@@ -48,11 +48,30 @@ class ChannelResult:
 
 
 @dataclass
+class Feasibility:
+    """Whether the model predicts that an agent can cause the effect a query asks for: the effect it
+    predicts for the agent's (generated) action on the object, against the effect the query asks for
+    as the model reads it (the given effect, or the one it generates from the given channels)."""
+
+    agent: str
+    distance: float  # RMS, normalised units, between those two effects
+    threshold: float | None  # the checkpoint's feasibility threshold for the agent (None: an older run)
+
+    @property
+    def feasible(self) -> bool | None:
+        return None if self.threshold is None else self.distance <= self.threshold
+
+    def to_json(self) -> dict:
+        return {"distance": self.distance, "threshold": self.threshold, "feasible": self.feasible}
+
+
+@dataclass
 class Prediction:
     given: list[str]
     weights: dict[str, float]
     outputs: dict[str, ChannelResult]
     checkpoint: str
+    feasibility: dict[str, Feasibility] = field(default_factory=dict)  # wanted agent -> (Predictor.feasibility_many)
 
     def __getitem__(self, channel: str) -> ChannelResult:
         return self.outputs[channel]
@@ -65,6 +84,7 @@ class Prediction:
                             "std_recalibrated": r.recalibrated, "ambiguity_threshold": r.threshold, "ambiguous": r.ambiguous,
                             **({"mode_weights": r.mode_weights.tolist()} if len(r.mode_weights) else {})}
                         for c, r in self.outputs.items()},
+            **({"feasibility": {a: f.to_json() for a, f in self.feasibility.items()}} if self.feasibility else {}),
         }
 
     def save(self, out: Path) -> list[Path]:
@@ -214,6 +234,26 @@ class Predictor:
             weights_used = {n: float(w[b, i]) for i, n in enumerate(self.names) if w[b, i] > 0}
             results.append(Prediction(list(g), weights_used, outputs, str(self.path)))
         return results
+
+
+    def feasibility_many(self, givens: list[dict], agent: str, actions: list[np.ndarray] | None = None,
+                         thresholds: dict[str, float] | None = None) -> list[Feasibility]:
+        """For each query (which gives the object image): can `agent` cause the effect it asks for?
+        Its action (`actions`, default: generated from the query) goes back into the model with the
+        object image, and the effect predicted for it is compared with the query's effect; beyond the
+        checkpoint's threshold (`thresholds` overrides them), it cannot. In one batched pass each."""
+        thresholds = dict(self.record.feasibility) if thresholds is None else thresholds
+        if any("object" not in g for g in givens):
+            raise InputError("the feasibility check needs the object image among the given channels")
+        requested = [p["effect"].mean for p in self.predict_many(givens, want=["effect"])]
+        if actions is None:
+            actions = [p[agent].mean for p in self.predict_many(givens, want=[agent])]
+        forward = self.predict_many([{"object": g["object"], agent: a} for g, a in zip(givens, actions)], want=["effect"])
+        out = []
+        for req, fwd in zip(requested, forward):
+            d = float(np.sqrt(np.mean((self.norm.norm("effect", fwd["effect"].mean) - self.norm.norm("effect", req)) ** 2)))
+            out.append(Feasibility(agent, d, thresholds.get(agent)))
+        return out
 
 
 def load(path: str | Path | None = None, root: Path = Path("checkpoints")) -> Predictor:

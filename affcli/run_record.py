@@ -40,7 +40,7 @@ CONTAINER_KEYS = ("format", "format_version", "saved", "optim_structure")
 
 RECORD_KEYS = {"schema_version", "model_kind", "model", "train", "channels", "norm", "scenario", "dataset",
                "sources", "eval_sets", "objects", "outcomes", "step", "parent", "baseline", "knn_size", "rng",
-               "ambiguity", "demo", "replay_ratio", "val_score", "calibration"}
+               "ambiguity", "demo", "replay_ratio", "val_score", "calibration", "feasibility"}
 
 # train settings added after runs were first recorded, at the value that reproduces such a run (a
 # record without them was trained without validation, final-point observations, or images of
@@ -73,6 +73,9 @@ class RunRecord:
     # channel -> the map of its predicted std fitted on the validation rows ({factor, power, ref}:
     # evaluation/calibration.StdMap); empty: not recalibrated (no validation rows, no std, an older run)
     calibration: dict[str, dict[str, float]] = field(default_factory=dict)
+    # agent -> the forward model's error quantile beyond which an effect is one it cannot cause
+    # (evaluation/evaluator.py:feasibility_thresholds); empty for an older run
+    feasibility: dict[str, float] = field(default_factory=dict)
 
     # -- views ---------------------------------------------------------------------------------------
     @property
@@ -110,6 +113,8 @@ class RunRecord:
             out["ambiguity"] = dict(self.ambiguity)
         if self.calibration:
             out["calibration"] = dict(self.calibration)
+        if self.feasibility:
+            out["feasibility"] = dict(self.feasibility)
         if self.demo is not None:
             out["demo"] = self.demo.to_json()
         return out
@@ -157,6 +162,7 @@ class RunRecord:
                 replay_ratio=None if obj.get("replay_ratio") is None else float(obj["replay_ratio"]),
                 val_score=None if obj.get("val_score") is None else float(obj["val_score"]),
                 calibration={str(k): {str(kk): float(vv) for kk, vv in v.items()} for k, v in obj.get("calibration", {}).items()},
+                feasibility={str(k): float(v) for k, v in obj.get("feasibility", {}).items()},
             )
         except InputError:
             raise

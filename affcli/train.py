@@ -29,7 +29,7 @@ from affcli.data.sources import DataSource, source_tuples
 from affcli.data.tuples import load_rollouts, select_objects
 from affcli.errors import InputError
 from affcli.evaluation.calibration import fit_maps
-from affcli.evaluation.evaluator import Evaluator, ambiguity_thresholds, tuple_latents
+from affcli.evaluation.evaluator import Evaluator, ambiguity_thresholds, feasibility_thresholds, tuple_latents
 from affcli.evaluation.loading import pick_device, run_evaluator
 from affcli.io import output_dir
 from affcli.lock import writer_lock
@@ -234,7 +234,8 @@ def save_session(s: Session, run_dir: Path, val_score: float | None = None) -> P
     s.model.eval()
     record = s.record.copy(step=s.step, rng=s.rng.bit_generator.state, val_score=val_score,
                            ambiguity=ambiguity_thresholds(s.model, s.evaluator, s.device),
-                           calibration={c: m.to_json() for c, m in fit_maps(s.model, s.evaluator, s.device).items()})
+                           calibration={c: m.to_json() for c, m in fit_maps(s.model, s.evaluator, s.device).items()},
+                           feasibility=feasibility_thresholds(s.model, s.evaluator, s.device))
     s.model.train()
     if val_score is not None:
         return checkpoint.save(run_dir, record, s.model, None, best=True)

@@ -40,7 +40,7 @@ def test_report_has_every_table_and_figure(insert_report):
     for section in ("## Our model, per input configuration (mean ± std over 2 seeds: 0, 1)", "The paper's table for this case:",
                     "## Against the baselines", "### 5 observation points per given trajectory", "### Whole given trajectories",
                     "The paper's Table IV", "## The paper's qualitative claims", "![latent PCA](img/latent-pca.png)",
-                    "## Calibration of the std", "![calibration](img/calibration.png)"):
+                    "## Calibration of the std", "![calibration](img/calibration.png)", "## Executed in simulation"):
         assert section in md, section
     data = json.loads((out / "report.json").read_text())
     configs = ["object+effect+ur10", "object+effect", "object+ur10", "effect+ur10", "object", "effect", "ur10"]
@@ -55,6 +55,11 @@ def test_report_has_every_table_and_figure(insert_report):
     assert len(data["claims"]) == 2 and all(isinstance(c[1], bool) for c in data["claims"])
     pca = data["latent_pca"]
     assert pca["steps"][0] == 0 and len(pca["separation"]) == len(pca["steps"])
+    # the UR10's action from the object + effect and from the effect, executed, for ours and knn
+    assert set(data["execution"]) == {"ur10<-object+effect", "ur10<-effect"}
+    for models in data["execution"].values():
+        assert {"ours (seed 0)", "knn"} <= set(models)
+        assert all(m["table"][-1]["object"] == "all" and 0 <= m["requested"] <= m["n"] for m in models.values())
     cal = data["calibration"]  # both seeds' coverage, raw and recalibrated, for every channel
     assert set(cal) == {"object", "effect", "ur10"} and all(set(v) == {"raw", "recalibrated"} for v in cal.values())
     assert all(0 <= v["raw"]["coverage_1sd"] <= v["raw"]["coverage_2sd"] <= 1 for v in cal.values())
@@ -132,13 +137,17 @@ def test_bad_input_exits_2(insert_report, small_insert, tmp_path):
         (["report", "insert", "--baselines", "svm", "--runs", str(tmp_path / "r")], "unknown baseline"),
         (["train", str(small_insert), "--model", "transformer", "--out", str(tmp_path / "t")], "unknown model kind"),
         (["train", str(small_insert), "--objects", "teapot", "--out", str(tmp_path / "t")], "unknown object"),
-        (["query", "-c", str(insert_report / "runs" / "knn"), "--effect", str(tmp_path / "x.npy"), "--want", "ur10"], "baseline"),
     ]
     np.save(tmp_path / "x.npy", np.zeros((100, 3)))
     for args, text in cases:
         proc = run_cli(*args)
         assert proc.returncode == 2 and text in proc.stderr and "Traceback" not in proc.stderr, (args, proc.stderr)
     assert not (tmp_path / "t").exists() and not (tmp_path / "e").exists()
+    # a baseline answers a query too (retrieval: a recorded trajectory, no std and no flag)
+    proc = run_cli("query", "-c", str(insert_report / "runs" / "knn"), "--effect", str(tmp_path / "x.npy"), "--want", "ur10",
+                   "--json", check_rc=0)
+    out = json.loads(proc.stdout)["outputs"]["ur10"]
+    assert out["mean_std"] == 0.0 and out["ambiguity_threshold"] is None and not out["ambiguous"]
 
 
 def test_train_on_an_object_subset(small_insert, tiny_cfg, tmp_path):

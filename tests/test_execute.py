@@ -88,6 +88,8 @@ def test_execute_scores_cross_embodiment_and_pick_resolves_the_ambiguity(roll_ru
     assert sorted(r["row"] for r in res["results"]) == kuka_unseen
     assert {r["object"] for r in res["results"]} == {"cone", "cylinder_lying_along"}
     assert all(r["outcome"] in ro.manifest["outcomes"] and r["action"] in ("push_fingers", "push_palm") for r in res["results"])
+    # beforehand, the model says whether the ur10's action causes the requested outcome (thresholds of the run)
+    assert all(isinstance(r["feasible"], bool) for r in res["results"])
     total = res["table"][-1]
     assert total["object"] == "all" and total["n"] == len(kuka_unseen) and 0 <= total["success_rate"] <= 1
     assert "| **all** |" in (out / "execution.md").read_text()
@@ -98,7 +100,18 @@ def test_execute_scores_cross_embodiment_and_pick_resolves_the_ambiguity(roll_ru
         assert (r["picked"] is not None) == r["ambiguous"]
         if r["picked"] is not None:
             assert ro.agents[ro.agent[r["picked"]]] == "ur10" and names[ro.object[r["picked"]]] == "sphere"  # a training action
-    # the effect source, one row, as JSON on stdout; the knn-free model kinds share the command
+    # query reports the same check for a wanted agent: can it cause the effect asked for at all?
+    from affcli import checkpoint
+
+    thresholds = checkpoint.load_record(run).feasibility
+    assert set(thresholds) == {"kuka", "ur10"} and all(v > 0 for v in thresholds.values())
+    np.save(tmp_path / "kuka.npy", ro.joints["kuka"][kuka_unseen[0]])
+    np.save(tmp_path / "obj.npy", ro.depth[kuka_unseen[0]])
+    proc = run_cli("query", "-c", str(run), "--object", str(tmp_path / "obj.npy"), "--agent", f"kuka={tmp_path / 'kuka.npy'}",
+                   "--want", "ur10", "--json", check_rc=0)
+    f = json.loads(proc.stdout)["feasibility"]["ur10"]
+    assert f["threshold"] == pytest.approx(thresholds["ur10"]) and f["feasible"] == (f["distance"] <= f["threshold"])
+    # the effect source, one row, as JSON on stdout
     proc = run_cli("execute", str(run), "--agent", "kuka", "--from", "effect", "--index", str(kuka_unseen[0]), "--json", check_rc=0)
     assert [r["row"] for r in json.loads(proc.stdout)["results"]] == [kuka_unseen[0]]
 

@@ -63,6 +63,9 @@ def query(
     predictor = q.load(checkpoint)
     given = q.given_from_files(predictor, object_, effect, agents)
     pred = predictor.predict(given, want, w, T)
+    if "object" in given:  # for every wanted agent: can it cause the effect asked for (its action's predicted effect)?
+        for a in [c for c in pred.outputs if c in dict(predictor.channels.agents)]:
+            pred.feasibility[a] = predictor.feasibility_many([given], a, [pred.outputs[a].mean])[0]
     if out is not None:
         pred.save(out)
     summary = pred.summary()
@@ -74,10 +77,13 @@ def query(
     from affcli.cli.console import stdout_console
 
     table = Table(title=f"given {'+'.join(summary['given'])} (weights {', '.join(f'{k}={v:.2f}' for k, v in summary['weights'].items())})")
-    for col in ("channel", "shape", "mean std", "ambiguous"):
+    for col in ("channel", "shape", "mean std", "ambiguous", "can cause the effect"):
         table.add_column(col)
+    feasible = summary.get("feasibility", {})
     for c, r in summary["outputs"].items():
-        table.add_row(c, "x".join(map(str, r["shape"])), f"{r['mean_std']:.4g}", "yes" if r["ambiguous"] else "no")
+        f = feasible.get(c, {}).get("feasible")
+        table.add_row(c, "x".join(map(str, r["shape"])), f"{r['mean_std']:.4g}", "yes" if r["ambiguous"] else "no",
+                      "–" if f is None else ("yes" if f else "NO: its action is predicted not to cause it"))
     stdout_console().print(table)
     if out is not None:
         print(f"wrote {out}/")

@@ -126,6 +126,33 @@ def ambiguity_thresholds(model: torch.nn.Module, evaluator: Evaluator, device) -
     return out
 
 
+FEASIBILITY_QUANTILE = 0.95  # of the forward-model distance on training tuples: beyond it, "cannot"
+
+
+@torch.no_grad()
+def feasibility_thresholds(model: torch.nn.Module, evaluator: Evaluator, device) -> dict[str, float]:
+    """Per agent: the FEASIBILITY_QUANTILE of the forward model's error on training tuples, the RMS
+    (normalised) between the effect generated from the object + the agent's recorded action and the
+    recorded effect. A query's effect that the agent's generated action is predicted to miss by more
+    is one the agent cannot cause (`Predictor.feasibility`)."""
+    names = model.names
+    if "object" not in names or "effect" not in names:
+        return {}
+    out = {}
+    e = names.index("effect")
+    for c, agent in enumerate(names):
+        if agent in ("object", "effect"):
+            continue
+        batch = evaluator.batch("train", ["object", agent], n_obs=evaluator.n_obs(model)).to(device)
+        rows = (batch.present[:, c] * batch.present[:, e]).bool()
+        if not rows.any():
+            continue
+        mean = model.predict(batch, ["effect"])["effect"][0]
+        err = torch.sqrt(((mean - batch.tgt_y["effect"]) ** 2).mean(dim=(1, 2)))[rows]
+        out[agent] = float(torch.quantile(err, FEASIBILITY_QUANTILE))
+    return out
+
+
 @torch.no_grad()
 def tuple_latents(model: torch.nn.Module, evaluator: Evaluator, device) -> np.ndarray:
     batch = evaluator.batch("train").to(device)

@@ -35,6 +35,18 @@ __all__ = ["EFFECT_SOURCES", "ExecuteConfig", "Executed", "Outcome", "Query", "b
            "markdown", "nearest_action", "source_rows", "validate", "write_outputs"]
 
 
+def _feasibility_thresholds(predictor) -> dict[str, float]:
+    """The checkpoint's feasibility thresholds, or, for a run saved before checkpoints stored them,
+    the same ones computed now on its training tuples (evaluation/evaluator.py)."""
+    if predictor.record.feasibility:
+        return dict(predictor.record.feasibility)
+    from affcli.evaluation.evaluator import feasibility_thresholds
+    from affcli.evaluation.loading import load_for_eval
+
+    s = load_for_eval(predictor.path)
+    return feasibility_thresholds(s.model, s.evaluator, s.device)
+
+
 def execute(ec: ExecuteConfig, progress=None) -> Outcome:
     """Run one execution command; raises AffcliError on bad input. `progress(done, total)` after each
     executed query."""
@@ -79,8 +91,12 @@ def execute(ec: ExecuteConfig, progress=None) -> Outcome:
                 chosen = pick(predictor, queries[k].given, ec.agent, ro, rows, ec.obs)
                 actions[k], picked[k] = chosen.result.mean, chosen.row
     stds = [r.mean_std_norm if predictor.model.has_std else None for r in res]
+    feasible = [None] * len(res)
+    if "object" in ec.given:  # beforehand: does the model predict the agent can cause the effect at all?
+        feasible = [f.feasible for f in predictor.feasibility_many([q.given for q in queries], ec.agent, actions,
+                                                                  _feasibility_thresholds(predictor))]
     results = execute_queries(ro, queries, actions, ec.agent, stds, [r.ambiguous for r in res],
-                              np.asarray(rec.norm.std[ec.agent]), picked, progress)
+                              np.asarray(rec.norm.std[ec.agent]), picked, feasible, progress)
     given = {"effect": "the effect", "object+effect": "the object image + the effect"}.get(ec.source, f"the object image + {ec.source}'s action")
     if ec.pick:
         given += " (--pick: an action flagged ambiguous replaced by one picked alternative)"

@@ -32,10 +32,16 @@ class Executed:
     effect_rms: float  # RMS of the executed effect against the requested one, physical units
     final_error: float  # norm of the final effect sample's difference (m or N)
     picked: int | None = None  # --pick: the row of the recorded action the executed one was picked by
+    feasible: bool | None = None  # the model's prediction beforehand that the action causes the requested effect
 
     @property
     def success(self) -> bool:
         return self.outcome == self.expected
+
+    @property
+    def requested(self) -> bool:
+        """The executed action caused the requested outcome (the source rollout's)."""
+        return self.outcome == self.source_outcome
 
 
 def nearest_action(ro, agent: str, q: np.ndarray, scale: np.ndarray) -> str:
@@ -57,7 +63,8 @@ def limits(manifest: dict, agent: str) -> tuple[np.ndarray, np.ndarray, list[str
 
 
 def execute_queries(ro, queries: list[Query], actions: list[np.ndarray], agent: str, stds: list[float | None],
-                    ambiguous: list[bool], scale: np.ndarray, picked: list[int | None], progress=None) -> list[Executed]:
+                    ambiguous: list[bool], scale: np.ndarray, picked: list[int | None], feasible: list[bool | None],
+                    progress=None) -> list[Executed]:
     """Execute each generated action (T, dof) of `agent` from its query's start state."""
     from affcli.sim import scenarios
     from affcli.sim.control import AgentFactory
@@ -84,7 +91,7 @@ def execute_queries(ro, queries: list[Query], actions: list[np.ndarray], agent: 
             out.append(Executed(q.row, objects[q.object], q.source_agent, q.source_outcome, q.expected, q.expected_share, name,
                                 stds[k], ambiguous[k], clip, outcomes[rollout.outcome],
                                 float(np.sqrt(np.mean((effect - q.effect) ** 2))), float(np.linalg.norm(effect[-1] - q.effect[-1])),
-                                picked[k]))
+                                picked[k], feasible[k]))
             if progress is not None:
                 progress(k + 1, len(queries))
     finally:

@@ -43,7 +43,11 @@ class Outcome:
 
 def _row(obj: str, expected: str, rs: list[Executed]) -> dict:
     ok = sum(r.success for r in rs)
+    judged = [r for r in rs if r.feasible is not None]
     return {"object": obj, "expected": expected, "n": len(rs), "success": ok, "success_rate": ok / len(rs),
+            # the prediction beforehand that the requested outcome is caused, against what happened
+            "feasible": sum(bool(r.feasible) for r in judged), "feasibility_right": sum(r.feasible == r.requested for r in judged),
+            "judged": len(judged),
             "outcomes": {o: sum(r.outcome == o for r in rs) for o in sorted({r.outcome for r in rs})},
             "effect_rms_median": float(np.median([r.effect_rms for r in rs])),
             "ambiguous": sum(r.ambiguous for r in rs), "clipped": sum(r.clip.samples > 0 for r in rs)}
@@ -55,15 +59,22 @@ def markdown(o: Outcome) -> str:
              "was executed in PyBullet from its source rollout's start state; success = the executed outcome is the "
              f"requested one (the source rollout's) where {o.agent}'s own recordings of that object show it, else the one they "
              "show (what it can do there). Effect error: RMS of the executed effect against the "
-             f"source rollout's ({o.effect_units}).", "",
-             "| object | expected | n | success | outcomes | effect RMS (median) | flagged ambiguous | clipped |",
-             "|---|---|---|---|---|---|---|---|"]
+             f"source rollout's ({o.effect_units}). Predicted feasible: beforehand, the model's effect of the generated action "
+             "on the object is within its feasibility threshold of the requested one; right: that prediction agrees with "
+             "whether the executed action caused the requested (the source's) outcome.", "",
+             "| object | expected | n | success | outcomes | effect RMS (median) | predicted feasible | feasibility right | flagged ambiguous | clipped |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for t in o.table():
         outs = ", ".join(f"{k} {v}" for k, v in t["outcomes"].items())
         name = "**all**" if t["object"] == "all" else t["object"]
         lines.append(f"| {name} | {t['expected'] or '–'} | {t['n']} | {t['success']}/{t['n']} ({100 * t['success_rate']:.0f} %) | "
-                     f"{outs} | {t['effect_rms_median']:.3g} | {t['ambiguous']} | {t['clipped']} |")
+                     f"{outs} | {t['effect_rms_median']:.3g} | {_of(t['feasible'], t['judged'])} | {_of(t['feasibility_right'], t['judged'])} | "
+                     f"{t['ambiguous']} | {t['clipped']} |")
     return "\n".join(lines) + "\n"
+
+
+def _of(k: int, n: int) -> str:
+    return f"{k}/{n}" if n else "–"
 
 
 def write_outputs(out: Path, o: Outcome) -> list[str]:

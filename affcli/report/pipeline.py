@@ -20,6 +20,7 @@ from affcli.io import atomic_write_text
 from affcli.model.kinds import BLENDED, CONCAT, KNN
 from affcli.report import scenarios
 from affcli.report.calibration import calibration_section
+from affcli.report.execution import execution_section
 from affcli.report.context import ReportContext
 from affcli.report.markdown import baseline_md, claims_md, paper_table_md
 from affcli.report.plan import CONCAT as CONCAT_BASELINES
@@ -119,7 +120,7 @@ def build_report(plan: ReportPlan) -> Path:
         figures += [f"Held-out tuples, given `{name}` (seed 0): predicted mean ± 2 std (dashed, band) vs truth (solid).", "",
                     f"![predictions {name}](img/{p.name})", ""]
     extra: dict = {}
-    for section in [calibration_section(ctx), *scenario.sections(ctx)]:
+    for section in [calibration_section(ctx), execution_section(ctx), *scenario.sections(ctx)]:
         figures += section.lines
         extra.update(section.data)
         found += section.claims

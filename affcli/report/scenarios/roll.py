@@ -33,13 +33,15 @@ def curvature_section(ctx: ReportContext) -> Section:
 def ambiguity_section(ctx: ReportContext) -> Section:
     from affcli.analysis.ambiguity import ambiguity
 
-    amb = ambiguity(ctx.target)
+    amb, area = ambiguity(ctx.target)
     lines = ["### Ambiguity: the UR10 channel with and without UR10 input", "",
              "Two UR10 pushes (fingers, palm) cause the same effect, so without the UR10's own action its channel "
              "has two answers; the predicted std shows it (held-out tuples, seed 0).", "",
              "| given | UR10 mean std (rad) | normalised | flagged ambiguous | n |", "|---|---|---|---|---|"]
     lines += [f"| {r['given']} | {fmt(r['std_rad'])} | {fmt(r['std_normalised'])} | {r['flagged']:.0%} | {r['n']} |" for r in amb]
-    return Section(lines + [""], {"ambiguity": amb})
+    lines += ["", f"The mean std as a detector of the ambiguous queries (without the UR10's input) against the others: "
+              f"AUROC {area:.3f} (1: it separates them perfectly; 0.5: chance)."]
+    return Section(lines + [""], {"ambiguity": amb, "ambiguity_auroc": area})
 
 
 def transfer_section(ctx: ReportContext) -> Section:
