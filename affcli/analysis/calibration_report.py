@@ -19,10 +19,10 @@ def calibration(target, draws: int) -> dict | None:
     s = target.session
     if not s.model.has_std:
         return None
-    maps, source = {c: StdMap.from_json(v) for c, v in s.record.calibration.items()}, "the checkpoint's (fitted on its validation rows)"
+    maps, source = {c: StdMap.from_json(v) for c, v in s.record.calibration.items()}, "the checkpoint's own"
     if not maps:
         maps = fit_maps(s.model, s.evaluator, s.device)
-        source = ("fitted now on the run's validation rows (the checkpoint predates stored maps)" if maps
+        source = ("fitted now, as training fits them, because the checkpoint predates stored maps" if maps
                   else "none: the run has no validation rows, so the std is not recalibrated")
     res = residuals(s.model, target.evaluator, target.set_name, s.device, draws,
                     n_obs=min(target.obs, target.evaluator.channels.T))

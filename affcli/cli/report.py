@@ -19,7 +19,7 @@ def report(
     out: Optional[Path] = typer.Option(None, "--out", "-o", help="Report folder (default docs/results/SCENARIO)."),
     runs: Optional[Path] = typer.Option(None, "--runs", help="Folder of the report's training runs (default checkpoints/report/SCENARIO)."),
     dataset: Optional[Path] = typer.Option(None, "--dataset", help="Dataset store (default datasets/SCENARIO.zarr; collected when missing)."),
-    config: Optional[Path] = typer.Option(None, "--config", help="TOML with [model] and [train] tables for every run."),
+    config: Optional[Path] = typer.Option(None, "--config", help="TOML with \\[model] and \\[train] tables for every run."),
     steps: Optional[int] = typer.Option(None, "--steps", min=1, help="Training steps of every run (default: the config's)."),
     transfer_steps: int = typer.Option(1500, "--transfer-steps", min=1, help="roll: steps of each transfer run."),
     init_steps: Optional[int] = typer.Option(None, "--init-steps", min=1, help="roll: steps of the transfer table's initial runs (default: --steps)."),

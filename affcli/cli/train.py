@@ -18,7 +18,7 @@ def train(
     batch_size: Optional[int] = typer.Option(None, "--batch-size", min=1, help="Affordance tuples per step."),
     lr: Optional[float] = typer.Option(None, "--lr", help="Adam learning rate."),
     seed: Optional[int] = typer.Option(None, "--seed", min=0, max=2**32 - 1, help="Seed of initialisation and sampling: same seed, same model."),
-    config: Optional[Path] = typer.Option(None, "--config", help="TOML with [model] and [train] tables (flags override it)."),
+    config: Optional[Path] = typer.Option(None, "--config", help="TOML with \\[model] and \\[train] tables (flags override it)."),
     resume: bool = typer.Option(False, "--resume", help="Continue the run in --out from its last checkpoint."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing run folder."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress line."),

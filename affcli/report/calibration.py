@@ -21,8 +21,8 @@ def calibration_section(ctx: ReportContext) -> Section:
     lines = ["## Calibration of the std", "",
              f"Held-out tuples, every generated channel pooled over the input configurations that do not give it, "
              f"{ctx.plan.draws} draws; mean over {len(per_seed)} seed(s) (min–max over seeds in brackets). Claimed: "
-             "68.3 % within ± 1 std, 95.4 % within ± 2 std; target 68 ± 5 % and 95 ± 3 %. Recalibrated: the std map "
-             f"each checkpoint fitted on its validation rows ({per_seed[0]['source']}); protocol in docs/evaluation.md.", "",
+             "68.3 % within ± 1 std, 95.4 % within ± 2 std; target 68 ± 5 % and 95 ± 3 %. Recalibrated: through the std "
+             f"maps fitted on the run's validation rows; here {per_seed[0]['source']}. Protocol: docs/evaluation.md.", "",
              "| channel | std | ± 1 std | ± 2 std | MACE | CRPS | sharpness | target (all seeds) |", "|---|---|---|---|---|---|---|---|"]
     data: dict = {}
     for c in per_seed[0]["channels"]:
