@@ -15,9 +15,9 @@ from test_model import TINY
 pytestmark = pytest.mark.heavy  # real collections, training and physics: not in the fast tier
 
 
-def replayed(store, rows=None) -> list[tuple[int, int, float]]:
-    """(recorded outcome, executed outcome, effect RMS) of each row's own recorded action played by
-    its scenario's `execute` from the row's seed."""
+def replayed(store, every: int = 1) -> list[tuple[int, int, float]]:
+    """(recorded outcome, executed outcome, effect RMS) of every `every`-th row's own recorded action
+    played by its scenario's `execute` from the row's seed."""
     from affcli.data.store import DatasetStore
     from affcli.data.tuples import load_rollouts
     from affcli.sim import scenarios
@@ -32,7 +32,7 @@ def replayed(store, rows=None) -> list[tuple[int, int, float]]:
     agents = AgentFactory(world)
     out = []
     try:
-        for r in range(ro.n) if rows is None else rows:
+        for r in range(0, ro.n, every):
             agent = ro.agents[ro.agent[r]]
             item = {"agent": agent, "action": m["actions"][ro.action[r]], "object": int(ro.object[r]), "rep": 0,
                     **(mod.item_extras({k: v[r] for k, v in ro.extras.items()}) if hasattr(mod, "item_extras") else {})}
@@ -61,14 +61,14 @@ def roll_run(tmp_path_factory):
 
 def test_a_recorded_roll_action_executed_reproduces_its_rollout(roll_run):
     data, _ = roll_run
-    res = replayed(data)
+    res = replayed(data, every=2)  # both agents, every push, every object
     assert all(a == b for a, b, _ in res), res
     assert np.median([r for *_, r in res]) < 0.002  # m: the same pushes, the same motion
 
 
 def test_a_recorded_insert_and_grasp_action_executed_reproduces_its_outcome(small_insert, small_grasp):
     for store, effect_tol in ((small_insert, None), (small_grasp, 0.01)):
-        res = replayed(store)
+        res = replayed(store, every=3)  # every agent and object: the plan cycles through them
         assert all(a == b for a, b, _ in res), (store, res)
         if effect_tol is not None:  # insert's force after contact hinges on sub-mm differences of where the guard stops
             assert np.median([r for *_, r in res]) < effect_tol

@@ -121,7 +121,9 @@ def test_ctrl_c_during_collect_exits_130_and_resumes(tmp_path):
     from affcli.data.store import DatasetStore
 
     store = tmp_path / "insert.zarr"
-    proc = _popen("collect", "insert", "-k", "3", "--out", str(store), "-q", "-j", "2")
+    # 80 rollouts: the first commit (8) comes long before the end, even on a loaded machine where the
+    # first poll of the manifest may come late (with 30 the whole collection once finished before it)
+    proc = _popen("collect", "insert", "-k", "8", "--out", str(store), "-q", "-j", "2")
 
     def committed() -> int:
         try:
@@ -135,7 +137,7 @@ def test_ctrl_c_during_collect_exits_130_and_resumes(tmp_path):
     assert "Traceback" not in err and "interrupted; re-run the same command to resume" in err
     partial = DatasetStore.open(store)
     assert not partial.complete and 8 <= partial.committed < partial.n_rows
-    run_cli("collect", "insert", "-k", "3", "--out", str(store), "-q", check_rc=0)
+    run_cli("collect", "insert", "-k", "8", "--out", str(store), "-q", check_rc=0)
     run_cli("dataset", "validate", str(store), check_rc=0)
 
 
