@@ -35,9 +35,13 @@ def tiny(tmp_path):
 
 def _popen(*args: str, env: dict | None = None) -> subprocess.Popen:
     """`affcli ARGS` in its own process group, as a shell runs a foreground job (Ctrl-C reaches the group)."""
+    # a shell's foreground job has Ctrl-C at its default even when the shell itself was started in the
+    # background (a background job of a non-interactive shell, e.g. `cmd &`, inherits SIGINT ignored,
+    # and Python then installs no KeyboardInterrupt handler: the test would see the job run to its end)
     return subprocess.Popen([sys.executable, "-c", "from affcli.cli.app import main; main()", *args], cwd=REPO,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
-                            env={**os.environ, **(env or {})})
+                            env={**os.environ, **(env or {})},
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
 
 
 def _wait_for(cond, timeout: float, proc: subprocess.Popen) -> None:
@@ -121,9 +125,7 @@ def test_ctrl_c_during_collect_exits_130_and_resumes(tmp_path):
     from affcli.data.store import DatasetStore
 
     store = tmp_path / "insert.zarr"
-    # 80 rollouts: the first commit (8) comes long before the end, even on a loaded machine where the
-    # first poll of the manifest may come late (with 30 the whole collection once finished before it)
-    proc = _popen("collect", "insert", "-k", "8", "--out", str(store), "-q", "-j", "2")
+    proc = _popen("collect", "insert", "-k", "3", "--out", str(store), "-q", "-j", "2")
 
     def committed() -> int:
         try:
@@ -137,7 +139,7 @@ def test_ctrl_c_during_collect_exits_130_and_resumes(tmp_path):
     assert "Traceback" not in err and "interrupted; re-run the same command to resume" in err
     partial = DatasetStore.open(store)
     assert not partial.complete and 8 <= partial.committed < partial.n_rows
-    run_cli("collect", "insert", "-k", "8", "--out", str(store), "-q", check_rc=0)
+    run_cli("collect", "insert", "-k", "3", "--out", str(store), "-q", check_rc=0)
     run_cli("dataset", "validate", str(store), check_rc=0)
 
 
