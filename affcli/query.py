@@ -245,9 +245,10 @@ class Predictor:
         thresholds = dict(self.record.feasibility) if thresholds is None else thresholds
         if any("object" not in g for g in givens):
             raise InputError("the feasibility check needs the object image among the given channels")
-        requested = [p["effect"].mean for p in self.predict_many(givens, want=["effect"])]
+        first = self.predict_many(givens, want=["effect"] if actions is not None else ["effect", agent])  # one pass
+        requested = [p["effect"].mean for p in first]
         if actions is None:
-            actions = [p[agent].mean for p in self.predict_many(givens, want=[agent])]
+            actions = [p[agent].mean for p in first]
         forward = self.predict_many([{"object": g["object"], agent: a} for g, a in zip(givens, actions)], want=["effect"])
         out = []
         for req, fwd in zip(requested, forward):
