@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from affcli import checkpoint
+from affcli import checkpoint, threads
 from affcli.data.normalize import Normalizer
 from affcli.data.sampler import Sampler
 from affcli.data.sources import DataSource, source_tuples
@@ -50,6 +50,7 @@ class TrainRun:
     kind: str = BLENDED  # or a baseline: CONCAT, KNN (affcli/model/kinds.py)
     baseline: BaselineConfig = field(default_factory=BaselineConfig)  # options of baseline-concat
     objects: list[str] | None = None  # train on these objects only (names or families); None = all
+    threads: int | None = None  # --threads: also overrides a resumed run's setting (it is not part of the model)
 
 
 def default_run_dir(dataset: Path) -> Path:
@@ -68,12 +69,14 @@ class Session:
     rng: np.random.Generator
     device: torch.device
     step: int = 0
+    threads: int = 0  # torch CPU threads the run uses (affcli/threads.py)
 
 
 def build_session(record: RunRecord, ckpt: checkpoint.Checkpoint | None = None,
                   init_weights: checkpoint.Checkpoint | None = None) -> Session:
     tcfg = record.train
     device = pick_device(tcfg)
+    n_threads = threads.apply(tcfg.threads) if device.type == "cpu" else torch.get_num_threads()
     cache: dict = {}
     sources = [(source_tuples(s, cache), s.weight) for s in record.sources]
     sampler = Sampler(sources, record.channels, record.norm)
@@ -86,7 +89,9 @@ def build_session(record: RunRecord, ckpt: checkpoint.Checkpoint | None = None,
         if src is not None:
             checkpoint.load_weights(model, src)
     model.to(device)
-    optimizer = torch.optim.Adam(model.parameters(), lr=tcfg.lr) if record.trainable else None
+    # fused: one kernel for every parameter's update instead of a loop of small ops per parameter
+    # (an Adam step was 14 % of a batched step and most of a batch-1 step; docs/performance.md)
+    optimizer = torch.optim.Adam(model.parameters(), lr=tcfg.lr, fused=True) if record.trainable else None
     rng = np.random.default_rng(tcfg.seed)
     step = 0
     if ckpt is not None:
@@ -95,7 +100,7 @@ def build_session(record: RunRecord, ckpt: checkpoint.Checkpoint | None = None,
         optimizer.load_state_dict(ckpt.optim)
         rng.bit_generator.state = ckpt.record.rng
         step = ckpt.step
-    return Session(record, model, optimizer, sampler, evaluator, rng, device, step)
+    return Session(record, model, optimizer, sampler, evaluator, rng, device, step, n_threads)
 
 
 def new_record(dataset: Path, mcfg: ModelConfig, tcfg: TrainConfig, kind: str = BLENDED,
@@ -143,6 +148,21 @@ def new_record(dataset: Path, mcfg: ModelConfig, tcfg: TrainConfig, kind: str = 
 
 
 # -- the loop ------------------------------------------------------------------------------------------
+def train_step(s: Session) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+    """One optimiser step on a fresh training batch (the loop's and the training benchmark's)."""
+    tcfg = s.record.train
+    batch = s.sampler.draw(s.rng, tcfg.batch_size, tcfg.max_obs, tcfg.n_targets, tcfg.keep_prob,
+                           full=s.model.full_trajectories, final_obs_prob=tcfg.final_obs_prob,
+                           image_of_object=tcfg.image_of_object, image_targets=tcfg.image_targets,
+                           share_images=tcfg.share_images).to(s.device)
+    loss, per = s.model.loss(batch)
+    s.optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    s.optimizer.step()
+    s.step += 1
+    return loss, per
+
+
 def fit(s: Session, run_dir: Path, progress: bool = True) -> Path:
     """Train from s.step to train.steps; returns the final checkpoint folder."""
     tcfg = s.record.train
@@ -158,20 +178,13 @@ def fit(s: Session, run_dir: Path, progress: bool = True) -> Path:
         if s.step == 0 and tcfg.latents_every and s.model.has_latent:
             _save_latents(s, run_dir)  # the initial latents: where the PCA figure's trajectories start
         while s.step < tcfg.steps:
-            batch = s.sampler.draw(s.rng, tcfg.batch_size, tcfg.max_obs, tcfg.n_targets, tcfg.keep_prob,
-                                   full=s.model.full_trajectories, final_obs_prob=tcfg.final_obs_prob,
-                                   image_of_object=tcfg.image_of_object).to(s.device)
-            loss, per = s.model.loss(batch)
-            s.optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            s.optimizer.step()
-            s.step += 1
+            loss, per = train_step(s)
             done = s.step == tcfg.steps
             if s.step % tcfg.eval_every == 0 or done:
                 s.model.eval()
                 rms = s.evaluator.errors(s.model, s.device)
                 rec = {"step": s.step, "loss": loss.item(), "nll": {k: float(v) for k, v in per.items()},
-                       "rms": rms, "elapsed_s": round(time.perf_counter() - t0, 2)}
+                       "rms": rms, "elapsed_s": round(time.perf_counter() - t0, 2), "threads": s.threads}
                 if "val" in s.evaluator.names:  # checkpoint selection on the validation rows
                     rec["val_score"] = score = s.evaluator.selection_score(s.model, s.device)
                     if score < best:
@@ -357,6 +370,8 @@ def train(run: TrainRun, progress: bool = True, steps_override: int | None = Non
                              "give that dataset, or train a new run with another --out")
         if steps_override is not None:
             record = record.copy(train=replace(record.train, steps=steps_override).validate())
+        if run.threads is not None:
+            record = record.copy(train=replace(record.train, threads=run.threads))
         if record.train.steps <= ckpt.step:
             print(f"affcli: {out} is already at step {ckpt.step} of {record.train.steps}", file=sys.stderr)
             return ckpt.path

@@ -15,20 +15,21 @@ from pathlib import Path
 import torch
 
 
-def session(dataset: Path, batch_size: int, seed: int = 0):
+def session(dataset: Path, batch_size: int, seed: int = 0, **train):
+    """A training session at the defaults (the batch-1 reference: every sample's image decoded)."""
     from affcli.model.config import ModelConfig, TrainConfig
     from affcli.train import build_session, new_record
 
-    tcfg = TrainConfig(batch_size=batch_size, seed=seed)
+    tcfg = TrainConfig(batch_size=batch_size, seed=seed, **train)
+    if batch_size == 1:
+        tcfg.image_targets = 0
     return build_session(new_record(dataset, ModelConfig(), tcfg)), tcfg
 
 
 def step(s, tcfg) -> None:
-    batch = s.sampler.draw(s.rng, tcfg.batch_size, tcfg.max_obs, tcfg.n_targets, tcfg.keep_prob).to(s.device)
-    loss, _ = s.model.loss(batch)
-    s.optimizer.zero_grad(set_to_none=True)
-    loss.backward()
-    s.optimizer.step()
+    from affcli.train import train_step
+
+    train_step(s)
 
 
 def held_out(s, channel: str) -> float:
@@ -68,18 +69,23 @@ def main() -> None:
     ap.add_argument("--budget", type=float, default=0.0, help="training seconds per loop for time-to-error (0 = skip)")
     ap.add_argument("--channel", default="effect", help="held-out channel for time-to-error")
     ap.add_argument("--profile", action="store_true")
+    ap.add_argument("--image-targets", type=int, default=None, help="batched loop: [train] image_targets (default: the default)")
+    ap.add_argument("--share-images", type=int, choices=(0, 1), default=None, help="batched loop: [train] share_images")
     a = ap.parse_args()
+    opts = {k: v for k, v in (("image_targets", a.image_targets),
+                              ("share_images", None if a.share_images is None else bool(a.share_images))) if v is not None}
 
-    res: dict = {"dataset": str(a.dataset), "torch_threads": torch.get_num_threads()}
-    batched, tb = session(a.dataset, 64)
+    res: dict = {"dataset": str(a.dataset), "torch_threads": torch.get_num_threads(), "batched_options": opts}
+    batched, tb = session(a.dataset, 64, **opts)
     single, t1 = session(a.dataset, 1)
     res["batched"] = throughput(batched, tb, a.seconds)
     res["batch1_reference"] = throughput(single, t1, a.seconds)
     res["tuples_per_s_ratio"] = res["batched"]["tuples_per_s"] / res["batch1_reference"]["tuples_per_s"]
     if a.budget > 0:
-        every = a.budget / 10
-        cb = curve(session(a.dataset, 64)[0], tb, a.budget, a.channel, every)
-        c1 = curve(session(a.dataset, 1)[0], t1, a.budget, a.channel, every)
+        # the batched loop is evaluated 4x as often: the time at which it reaches the reference's
+        # best is what is read off its curve
+        cb = curve(session(a.dataset, 64, **opts)[0], tb, a.budget, a.channel, a.budget / 40)
+        c1 = curve(session(a.dataset, 1)[0], t1, a.budget, a.channel, a.budget / 10)
         best1 = min(e for _, e in c1)
         reach = next((t for t, e in cb if e <= best1), None)
         res["time_to_error"] = {"channel": a.channel, "budget_s": a.budget, "batch1_best": best1,

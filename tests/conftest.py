@@ -7,6 +7,11 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 
+# torch threads pinned for the whole suite and its subprocesses (affcli/threads.py honours the
+# variable): a test that trains twice and compares must not get two counts because something else
+# ran on the machine in between. One per core is torch's own default.
+os.environ.setdefault("OMP_NUM_THREADS", str(len(os.sched_getaffinity(0))))
+
 # The smallest model worth training in a test: seconds on one core.
 TINY_MODEL = """\
 [model]

@@ -23,7 +23,7 @@ PKG = Path(__file__).resolve().parents[1] / "affcli"
 # docs/architecture.md, "Layers": a unit may import itself and the units of lower layers only.
 LAYERS = [
     {"errors"},
-    {"affcli", "io", "lock", "paper"},
+    {"affcli", "io", "lock", "paper", "threads"},
     {"model"},
     {"data", "sim"},
     {"run_record"},

@@ -38,19 +38,25 @@ class Sampler:
             raise InputError("no tuples to sample from")
 
     def draw(self, rng: np.random.Generator, batch_size: int, max_obs: int, n_targets: int, keep_prob: float,
-             full: bool = False, final_obs_prob: float = 0.0, image_of_object: bool = False) -> Batch:
+             full: bool = False, final_obs_prob: float = 0.0, image_of_object: bool = False,
+             image_targets: int = 0, share_images: bool = False) -> Batch:
         """A training batch: random tuples, random channel subsets, random convex blending weights.
         final_obs_prob: the share of trajectory channels observed at their final point (t = 1) only.
         image_of_object: the object image comes from a random rollout of the anchor's object, not
         from the anchor itself (see _Prepared.gather).
         full: the observations are the whole time grid in order (the next-step baselines read
-        given channels step by step); the random stream is the same either way."""
-        parts = []
-        for (src, _), b in zip(self.sources, _split_counts(batch_size, [w for _, w in self.sources])):
+        given channels step by step); the random stream is the same either way.
+        image_targets: k > 0 makes every (B // k)-th sample's image a loss target (Batch.image_targets;
+        strided, so that every source keeps its share); 0 = all. share_images: see _Prepared.gather."""
+        parts, keys = [], []
+        for s, ((src, _), b) in enumerate(zip(self.sources, _split_counts(batch_size, [w for _, w in self.sources]))):
             if b:
                 tup = rng.integers(src.n, size=b)
-                parts.append(src.gather(tup, rng, image_of_object))
+                rows_s, present_s, image_row = src.gather(tup, rng, image_of_object, share_images)
+                parts.append((rows_s, present_s))
+                keys.append(image_row * len(self.sources) + s)  # one key per (source, image row)
         rows, present = _concat(parts)
+        _, first, inverse = np.unique(np.concatenate(keys), return_index=True, return_inverse=True)
         B, C = present.shape
         keep = drop_channels(present, keep_prob, rng)
         weights = blend_weights(keep, self.agent_cols, rng.random((B, C)) + 1e-3)  # random convex blend
@@ -65,14 +71,18 @@ class Sampler:
             T = self.channels.T
             obs_idx = np.broadcast_to(np.arange(T), (B, C, T))
             n_obs = np.full((B, C), T)
-        return self._assemble(rows, present, weights, n_obs, obs_idx, tgt_idx)
+        batch = self._assemble(rows, present, weights, n_obs, obs_idx, tgt_idx)
+        batch.unique_image, batch.image_of = batch.image[torch.from_numpy(first)], torch.from_numpy(inverse.reshape(-1))
+        if 0 < image_targets < B:
+            batch.image_targets = torch.arange(0, B, B // image_targets)[:image_targets]
+        return batch
 
     def fixed(self, ts_index: int, given: list[str], rng: np.random.Generator, n_obs: int) -> Batch:
         """Every tuple of source `ts_index` once, with `given` channels (where present) at equal
         weights, n_obs random observations each (n_obs = T: the whole grid in order) and the whole
         time grid as targets (evaluation). Batch.tuples maps samples to tuples."""
         src = self.sources[ts_index][0]
-        rows, present = src.gather(np.arange(src.n), rng)
+        rows, present, _ = src.gather(np.arange(src.n), rng)
         given_cols = np.array([n in given for n in self.names])
         keep = present & given_cols
         usable = keep.any(axis=1)
@@ -143,20 +153,28 @@ class _Prepared:
         self.object = ro.object
 
     def gather(self, tup: np.ndarray, rng: np.random.Generator,
-               image_of_object: bool = False) -> tuple[dict[str, np.ndarray], np.ndarray]:
-        """Rows of every channel for tuples `tup` (B,): (channel -> (B, ...) arrays, present (B, C)).
+               image_of_object: bool = False, share_images: bool = False) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]:
+        """Rows of every channel for tuples `tup` (B,): (channel -> (B, ...) arrays, present (B, C),
+        the store row (B,) each image comes from).
 
         image_of_object: the image is that of a random rollout of the anchor's object (in this set),
         drawn independently of the anchor. Every rollout's image shows its own start-pose noise, so
         where a tuple is a single rollout (move) the anchor's own image names the rollout, and the
         model learns each training action from the image alone and ignores the effect (move: given
-        the image only, 0.011 rad on training rollouts, 0.084 on held-out ones)."""
+        the image only, 0.011 rad on training rollouts, 0.084 on held-out ones).
+        share_images (with image_of_object): one random rollout per object for the whole call, so
+        that the samples of one object show one image and the encoder runs once per object (a batch
+        still shows each object's rollouts at random from one step to the next)."""
         B = len(tup)
         anchor = self.flat[tup, (rng.random(B) * self.flat_counts[tup]).astype(np.int64)]
         image_row = anchor
         if image_of_object:  # drawn only then: runs without it keep their random stream
             o = self.object[anchor]
-            image_row = self.obj_rows[o, (rng.random(B) * self.obj_counts[o]).astype(np.int64)]
+            if share_images:  # one random rollout per object: samples of an object share its image
+                u = rng.random(len(self.obj_counts))[o]
+            else:
+                u = rng.random(B)
+            image_row = self.obj_rows[o, (u * self.obj_counts[o]).astype(np.int64)]
         rows = {"object": self.depth[image_row], "effect": self.traj["effect"][anchor]}
         present = [np.ones(B, bool), np.ones(B, bool)]
         for a, code in zip(self.agent_names, self.agent_code):
@@ -170,7 +188,7 @@ class _Prepared:
             has = count > 0
             present.append(has)
             rows[a] = self.traj[a][np.where(has, pick, anchor)]
-        return rows, np.stack(present, axis=1)
+        return rows, np.stack(present, axis=1), image_row
 
 
 def _split_counts(total: int, weights: list[float]) -> list[int]:

@@ -22,6 +22,14 @@ def dataset_hash(ro: Rollouts) -> str:
     return config_hash(ro.manifest)
 
 
+def store_hash(path: str | Path) -> str:
+    """dataset_hash of the store at `path`, from its manifest alone (no array is read): what a cache
+    keyed by the store needs."""
+    from affcli.data.store import DatasetStore, config_hash
+
+    return config_hash(DatasetStore.open(path).manifest)
+
+
 @dataclass(frozen=True)
 class DataSource:
     """Rows of one dataset store: its training split, its held-out split or all of it, checked

@@ -21,11 +21,25 @@ class Batch:
     present: torch.Tensor  # (B, C) 1 where the tuple has the channel (loss mask)
     weights: torch.Tensor  # (B, C) blending weights: ≥ 0, sum 1 per row, 0 for channels not given
     tuples: np.ndarray | None = None  # (B,) index of each sample's tuple in its set (evaluation batches)
+    # training batches: the distinct images (U, 1, H, W) and which one each sample shows (B,), so that
+    # the image encoder runs once per distinct image (a batch of 64 on insert shows about 38)
+    unique_image: torch.Tensor | None = None
+    image_of: torch.Tensor | None = None
+    # training batches: the samples (k,) whose image is a loss target (None = every sample). The image
+    # decoder is the costliest part of a step; like a trajectory's target points, which are a random
+    # subset of its time grid, the image targets are a subset of the batch
+    image_targets: torch.Tensor | None = None
 
     def to(self, device) -> Batch:
         move = lambda d: {k: v.to(device) for k, v in d.items()}  # noqa: E731
+        opt = lambda v: None if v is None else v.to(device)  # noqa: E731
         return Batch(self.image.to(device), move(self.obs_t), move(self.obs_y), move(self.obs_mask),
-                     move(self.tgt_t), move(self.tgt_y), self.present.to(device), self.weights.to(device), self.tuples)
+                     move(self.tgt_t), move(self.tgt_y), self.present.to(device), self.weights.to(device), self.tuples,
+                     opt(self.unique_image), opt(self.image_of), opt(self.image_targets))
+
+    def encoder_images(self) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """The images the encoder reads and, when they are the distinct ones, each sample's index into them."""
+        return (self.image, None) if self.image_of is None else (self.unique_image, self.image_of)
 
     @property
     def given(self) -> torch.Tensor:

@@ -215,24 +215,31 @@ class BlendedCNMP(nn.Module):
         self.encoders = nn.ModuleDict({c: TrajEncoder(d, cfg) for c, d in channels.traj.items()})
         self.decoders = nn.ModuleDict({c: TrajDecoder(d, cfg, cfg.modes) for c, d in channels.traj.items()})
 
-    def encode(self, image: torch.Tensor | None, obs_t: dict, obs_y: dict, obs_mask: dict, weights: torch.Tensor) -> torch.Tensor:
+    def encode(self, image: torch.Tensor | None, obs_t: dict, obs_y: dict, obs_mask: dict, weights: torch.Tensor,
+               image_of: torch.Tensor | None = None) -> torch.Tensor:
         """Blended latent L^F (B, Z). weights (B, C) in self.names order; a channel whose weight
-        column is all zero may be left out of the inputs (it is not encoded)."""
+        column is all zero may be left out of the inputs (it is not encoded). image_of (B,): `image`
+        holds distinct images (U, 1, H, W), each encoded once, and sample b shows image_of[b]."""
         used = weights.abs().sum(dim=0) > 0  # (C,)
         latent = torch.zeros(weights.shape[0], self.cfg.latent, device=weights.device)
         for c, name in enumerate(self.names):
             if not used[c]:
                 continue
             if name == "object":
-                z = self.object_encoder(image)
+                z = self.object_encoder(image)  # (B or U, Z)
+                if image_of is not None:
+                    z = z[image_of]
             else:
                 z = self.encoders[name](obs_t[name], obs_y[name], obs_mask[name])
             latent = latent + weights[:, c:c + 1] * z
         return latent
 
-    def decode_modes(self, latent: torch.Tensor, tgt_t: dict, want: list[str]) -> dict[str, Modes]:
-        """The alternatives of every wanted channel: object (B, K, 1, H, W), trajectories (B, K, n, d)."""
-        return {name: self.object_decoder.modes(latent) if name == "object" else self.decoders[name].modes(latent, tgt_t[name])
+    def decode_modes(self, latent: torch.Tensor, tgt_t: dict, want: list[str],
+                     image_targets: torch.Tensor | None = None) -> dict[str, Modes]:
+        """The alternatives of every wanted channel: object (B, K, 1, H, W), trajectories (B, K, n, d);
+        with image_targets (k,), the object's only for those samples: (k, K, 1, H, W)."""
+        image_latent = latent if image_targets is None else latent[image_targets]
+        return {name: self.object_decoder.modes(image_latent) if name == "object" else self.decoders[name].modes(latent, tgt_t[name])
                 for name in want}
 
     def decode(self, latent: torch.Tensor, tgt_t: dict, want: list[str]) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
@@ -241,20 +248,24 @@ class BlendedCNMP(nn.Module):
 
     def predict(self, batch: Batch, want: list[str] | None = None) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
         """Mean and std of every (wanted) channel at the batch's targets, from its given channels."""
-        latent = self.encode(batch.image, batch.obs_t, batch.obs_y, batch.obs_mask, batch.weights)
+        image, image_of = batch.encoder_images()
+        latent = self.encode(image, batch.obs_t, batch.obs_y, batch.obs_mask, batch.weights, image_of)
         return self.decode(latent, batch.tgt_t, want or self.names)
 
     def loss(self, batch: Batch) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
-        """Total loss and the per-channel mean NLL over the samples that have the channel."""
-        latent = self.encode(batch.image, batch.obs_t, batch.obs_y, batch.obs_mask, batch.weights)
-        pred = self.decode_modes(latent, batch.tgt_t, self.names)
+        """Total loss and the per-channel mean NLL over the samples that have the channel. With
+        batch.image_targets, the image term is the mean over those samples (an unbiased estimate of
+        the mean over the batch, so the loss keeps its scale)."""
+        image, image_of = batch.encoder_images()
+        latent = self.encode(image, batch.obs_t, batch.obs_y, batch.obs_mask, batch.weights, image_of)
+        pred = self.decode_modes(latent, batch.tgt_t, self.names, batch.image_targets)
         total = torch.zeros((), device=latent.device)
         per = {}
-        B = latent.shape[0]
         for c, name in enumerate(self.names):
-            y = batch.image if name == "object" else batch.tgt_y[name]
-            nll = mixture_nll(y, pred[name], self.cfg.beta_nll)  # (B,)
-            mask = batch.present[:, c]
-            total = total + (nll * mask).sum() / B
+            rows = batch.image_targets if name == "object" and batch.image_targets is not None else slice(None)
+            y = batch.image[rows] if name == "object" else batch.tgt_y[name]
+            nll = mixture_nll(y, pred[name], self.cfg.beta_nll)  # (B,) or (k,) for the image
+            mask = batch.present[rows, c]
+            total = total + (nll * mask).sum() / len(mask)
             per[name] = ((nll * mask).sum() / mask.sum().clamp(min=1.0)).detach()
         return total, per

@@ -103,20 +103,28 @@ class TrainConfig:
     # the object image of a training sample comes from a random rollout of the same object, not from
     # the rollout that gives the effect: its start-pose noise must not name the rollout (Sampler.draw)
     image_of_object: bool = True
+    # with image_of_object: the samples of one object in a batch share one random image of it, so
+    # the image encoder runs once per object instead of once per distinct image (docs/performance.md;
+    # off by default for the same reason as image_targets)
+    share_images: bool = False
+    # samples per batch whose object image is a loss target (0 = all). The image decoder is about a
+    # third of a step at batch 64; 16 makes a step ~30 % faster but left the held-out image error
+    # higher in 3 of 4 runs (docs/performance.md, "Training"), so it is off by default
+    image_targets: int = 0
     eval_every: int = 250  # steps between held-out evaluations (progress line + metrics.jsonl)
     checkpoint_every: int = 1000  # steps between checkpoints (one is always written at the end)
     checkpoint_seconds: float = 300.0  # and one after this much wall-clock time since the last (and on Ctrl-C)
     latents_every: int = 100  # steps between dumps of every training tuple's latent (0 = never)
     seed: int = 0
     device: str = "auto"  # auto = cuda when available, else cpu
-    threads: int = 0  # torch CPU threads (0 = torch's default)
+    threads: int = 0  # torch CPU threads (0 = one per free core, measured when the run starts; affcli/threads.py)
 
     def validate(self) -> TrainConfig:
         for name in ("steps", "batch_size", "max_obs", "n_targets", "eval_every", "checkpoint_every"):
             if int(getattr(self, name)) < 1:
                 raise ConfigError(f"train.{name} must be ≥ 1, got {getattr(self, name)}")
-        if self.latents_every < 0 or self.threads < 0 or self.seed < 0:
-            raise ConfigError("train.latents_every, train.threads and train.seed must be ≥ 0")
+        if self.latents_every < 0 or self.threads < 0 or self.seed < 0 or self.image_targets < 0:
+            raise ConfigError("train.latents_every, train.threads, train.image_targets and train.seed must be ≥ 0")
         if not self.checkpoint_seconds > 0:
             raise ConfigError(f"train.checkpoint_seconds must be > 0, got {self.checkpoint_seconds}")
         if not 0 < self.lr < 1:

@@ -16,13 +16,12 @@ from affcli.report.runs import finished
 
 def executed(ckpt: Path, agent: str, source: str, pick: bool = False) -> dict:
     """execution.json's table and counts of one `affcli execute` run, cached beside the run."""
-    from affcli.data.sources import dataset_hash
-    from affcli.data.tuples import load_rollouts
+    from affcli.data.sources import store_hash
     from affcli.execution import ExecuteConfig, execute
     from affcli.io import atomic_write_text
 
     rec = checkpoint.load_record(ckpt)
-    key = {"checkpoint": Path(ckpt).name, "step": rec.step, "store": dataset_hash(load_rollouts(rec.dataset.path))}
+    key = {"checkpoint": Path(ckpt).name, "step": rec.step, "store": store_hash(rec.dataset.path)}
     cache = Path(ckpt).parent / f"execution-{agent}-from-{source}{'-pick' if pick else ''}.json"
     if cache.exists():
         cached = json.loads(cache.read_text())

@@ -73,7 +73,7 @@ def ensure_run(plan: ReportPlan, name: str, kind: str = BLENDED, seed: int = 0,
         return done
     say(f"training {out}")
     train(TrainRun(plan.dataset, out, mcfg, tcfg, resume=True, kind=kind,
-                   baseline=baseline or BaselineConfig(), objects=objects), progress=False)
+                   baseline=baseline or BaselineConfig(), objects=objects, threads=plan.threads or None), progress=False)
     return checkpoint.resolve(out)  # its best checkpoint, when it has one
 
 

@@ -56,14 +56,13 @@ def demo_store(ctx: ReportContext) -> Path:
 def imitation_table(ckpt_or_store: Path, demos: Path, cache: Path, retrieval: bool = False) -> list[dict]:
     """`affcli imitate --all` per object kind for a checkpoint (or, retrieval: the nearest training
     rollout of a robot store), cached in `cache` keyed by what it was computed from."""
-    from affcli.data.sources import dataset_hash
-    from affcli.data.tuples import load_rollouts
+    from affcli.data.sources import store_hash
     from affcli.imitation import ImitateConfig, imitate
     from affcli.io import atomic_write_text
 
-    key = {"source": str(Path(ckpt_or_store).resolve()), "demos": dataset_hash(load_rollouts(demos))}
+    key = {"source": str(Path(ckpt_or_store).resolve()), "demos": store_hash(demos)}
     if retrieval:
-        key["store"] = dataset_hash(load_rollouts(ckpt_or_store))
+        key["store"] = store_hash(ckpt_or_store)
     else:
         from affcli import checkpoint
 
