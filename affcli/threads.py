@@ -10,9 +10,11 @@ The free cores are measured from /proc/stat (Linux): the busy time of the cores 
 on, minus this process's own CPU time, over a short window. Where that cannot be read, every usable
 core counts as free (torch's own default).
 
-The thread count changes the order of floating-point sums, so the same seed gives the same model
-only at the same thread count: a run records the count it used (metrics.jsonl, "threads"), and
-`--threads N` (or OMP_NUM_THREADS) pins it.
+The count is measured when a run starts and again every 5 s while it trains (`Governor`), so that
+a collection started later does not slow the run down. The thread count changes the order of
+floating-point sums, so the same seed gives the same model only at the same thread counts: on an
+idle machine the automatic count stays at the usable cores; every evaluation line of
+metrics.jsonl says the count in use ("threads"); `--threads N` (or OMP_NUM_THREADS) pins it.
 """
 
 from __future__ import annotations
@@ -52,33 +54,75 @@ def _busy_ticks(cpus: set[int]) -> int | None:
     return total
 
 
+class LoadMeter:
+    """Cores' worth of CPU time used by other processes since the last reading (None where
+    /proc/stat cannot be read): busy ticks of this process's cores minus its own CPU time."""
+
+    def __init__(self) -> None:
+        self.cpus = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else set(range(os.cpu_count() or 1))
+        self._last = self._snapshot()
+
+    def _snapshot(self) -> tuple[int | None, float, float]:
+        return _busy_ticks(self.cpus), time.process_time(), time.monotonic()
+
+    def busy_elsewhere(self) -> float | None:
+        (b0, own0, t0), (b1, own1, t1) = self._last, self._snapshot()
+        self._last = (b1, own1, t1)
+        if b0 is None or b1 is None or t1 <= t0:
+            return None
+        return max(0.0, ((b1 - b0) / CLOCK_TICK - (own1 - own0)) / (t1 - t0))
+
+
 def busy_elsewhere(window_s: float = WINDOW_S) -> float | None:
-    """Cores' worth of CPU time that other processes used during the next `window_s` seconds
-    (None where /proc/stat cannot be read)."""
-    cpus = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else set(range(os.cpu_count() or 1))
-    b0, own0, t0 = _busy_ticks(cpus), time.process_time(), time.monotonic()
-    if b0 is None:
-        return None
+    """Cores' worth of CPU time that other processes use during the next `window_s` seconds."""
+    meter = LoadMeter()
     time.sleep(window_s)
-    b1, own1, t1 = _busy_ticks(cpus), time.process_time(), time.monotonic()
-    others = (b1 - b0) / CLOCK_TICK - (own1 - own0)
-    return max(0.0, others / (t1 - t0))
+    return meter.busy_elsewhere()
 
 
-def choose(requested: int = 0) -> int:
-    """The thread count for a run: `requested` when > 0; else OMP_NUM_THREADS when it is set (the
-    variable torch itself reads: a user or a test suite that pins it keeps it); else the usable
-    cores that are free (≥ 1)."""
+def _pinned(requested: int) -> int | None:
+    """`requested` when > 0, else OMP_NUM_THREADS when it is set (the variable torch itself reads: a
+    user or a test suite that pins it keeps it), else None (automatic)."""
     if requested > 0:
         return requested
     env = os.environ.get("OMP_NUM_THREADS", "").strip()
-    if env.isdigit() and int(env) > 0:
-        return int(env)
+    return int(env) if env.isdigit() and int(env) > 0 else None
+
+
+def free_cores(busy: float | None) -> int:
+    """Usable cores minus those other processes keep busy, at least 1 (all of them when unknown)."""
     cores = usable_cores()
-    busy = busy_elsewhere()
-    if busy is None:
-        return cores
-    return max(1, min(cores, round(cores - busy)))
+    return cores if busy is None else max(1, min(cores, round(cores - busy)))
+
+
+def choose(requested: int = 0) -> int:
+    """The thread count for a run: the pinned count (_pinned), else the free cores measured now."""
+    pinned = _pinned(requested)
+    return pinned if pinned is not None else free_cores(busy_elsewhere())
+
+
+class Governor:
+    """Keeps an automatic thread count right while a run goes on: `update()`, called after every
+    step, reads the load every `every_s` seconds and sets torch's threads to the free cores (a
+    run that collapsed would take minutes to reach a fixed step count; reading /proc/stat costs
+    microseconds). A pinned count (--threads N, OMP_NUM_THREADS) is never changed."""
+
+    def __init__(self, requested: int, current: int, every_s: float = 5.0) -> None:
+        self.auto = _pinned(requested) is None
+        self.meter = LoadMeter() if self.auto else None
+        self.current, self.every_s = current, every_s
+        self._read_at = time.monotonic()
+
+    def update(self) -> int:
+        if self.auto and time.monotonic() - self._read_at >= self.every_s:
+            self._read_at = time.monotonic()
+            n = free_cores(self.meter.busy_elsewhere())
+            if n != self.current:
+                import torch
+
+                torch.set_num_threads(n)
+                self.current = n
+        return self.current
 
 
 def apply(requested: int = 0) -> int:

@@ -172,6 +172,7 @@ def fit(s: Session, run_dir: Path, progress: bool = True) -> Path:
     best = _best_score(run_dir)
     t0 = time.perf_counter()
     saved_at = time.monotonic()
+    governor = threads.Governor(tcfg.threads if s.device.type == "cpu" else 1, s.threads)
     with _progress(progress, s.step, tcfg.steps) as bar, _DeferredInterrupt() as interrupt:
         task = bar.add_task("train", total=tcfg.steps, completed=s.step, loss="-", info="")
         s.model.train()
@@ -179,6 +180,7 @@ def fit(s: Session, run_dir: Path, progress: bool = True) -> Path:
             _save_latents(s, run_dir)  # the initial latents: where the PCA figure's trajectories start
         while s.step < tcfg.steps:
             loss, per = train_step(s)
+            s.threads = governor.update()  # another process may have taken (or left) cores
             done = s.step == tcfg.steps
             if s.step % tcfg.eval_every == 0 or done:
                 s.model.eval()

@@ -73,5 +73,9 @@ def test_the_thread_count_is_the_one_asked_for_or_one_per_free_core(monkeypatch)
     before = torch.get_num_threads()
     try:
         assert threads.apply(1) == 1 and torch.get_num_threads() == 1
+        # a pinned count is never changed while a run goes on; an automatic one follows the load
+        assert threads.Governor(1, 1, every_s=0.0).update() == 1
+        gov = threads.Governor(0, 1, every_s=0.0)
+        assert 1 <= gov.update() <= threads.usable_cores() and torch.get_num_threads() == gov.current
     finally:
         torch.set_num_threads(before)
