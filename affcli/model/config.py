@@ -108,8 +108,8 @@ class TrainConfig:
     # off by default for the same reason as image_targets)
     share_images: bool = False
     # samples per batch whose object image is a loss target (0 = all). The image decoder is about a
-    # third of a step at batch 64; 16 makes a step ~30 % faster but left the held-out image error
-    # higher in 3 of 4 runs (docs/performance.md, "Training"), so it is off by default
+    # third of a step at batch 64; 16, with share_images, makes a step 2.3x faster but left the
+    # held-out image error higher in 3 of 4 runs (docs/performance.md, "Training"): off by default
     image_targets: int = 0
     eval_every: int = 250  # steps between held-out evaluations (progress line + metrics.jsonl)
     checkpoint_every: int = 1000  # steps between checkpoints (one is always written at the end)
