@@ -1,11 +1,14 @@
-"""Each agent: its model loads, IK reaches the work area, and it lifts a small box by friction alone."""
+"""Each agent: its model loads, IK reaches the work area (and solves on the arm's chain exactly as on the
+whole robot), and it lifts a small box by friction alone."""
 
 import numpy as np
 import pytest
 
-from affcli.sim.control import Agent
+from affcli.sim.control import Agent, IKSolver
 from affcli.sim.objects import create_object, rest_height
+from affcli.sim.quiet import import_pybullet
 from affcli.sim.robots import AGENTS, down_quat, get_agent
+from affcli.sim.urdf import composed_urdf
 from affcli.sim.world import World
 
 # TCP height above the table when closing on a 3 cm x 3 cm x 8 cm box
@@ -32,6 +35,31 @@ def test_ik_reaches_work_area(world, name):
                 assert err < 0.006, f"{name}: IK error {err:.4f} m at {(x, y, z)}"
                 assert np.all(q >= agent.lower - 1e-9) and np.all(q <= agent.upper + 1e-9)
     agent.close()
+
+
+@pytest.mark.parametrize("name", sorted(AGENTS))
+def test_ik_on_the_chain_equals_ik_on_the_whole_robot(name):
+    """IKSolver's client holds only the chain from the base to the TCP (3-4x faster IK): its solutions
+    must equal, to the bit, those on the whole robot (fingers, Baxter's second arm), or collected data
+    would change. Downward and arbitrary orientations, so the null-space fallback runs too."""
+    p = import_pybullet()
+    spec = get_agent(name)
+    base_quat = p.getQuaternionFromEuler([0, 0, spec.base_yaw])
+    chain = IKSolver(spec, spec.base_xyz, base_quat)
+    whole = IKSolver(spec, spec.base_xyz, base_quat, urdf=str(composed_urdf(spec.composition)))
+    try:
+        assert len(chain.movable) == len(spec.arm_joints) < len(whole.movable)
+        rng = np.random.default_rng(0)
+        for k in range(40):
+            pos = rng.uniform([-0.12, -0.12, 0.0], [0.12, 0.12, 0.35])
+            quat = down_quat(p, rng.uniform(-np.pi, np.pi)) if k % 2 else tuple(rng.normal(size=4) / 2.0)
+            quat = tuple(np.asarray(quat) / np.linalg.norm(quat))
+            seed = np.array(spec.home) + rng.normal(0.0, 0.1, len(spec.home))
+            (q_chain, err_chain), (q_whole, err_whole) = chain.solve(pos, quat, seed), whole.solve(pos, quat, seed)
+            assert q_chain.tobytes() == q_whole.tobytes() and err_chain == err_whole, f"{name}: target {k} differs"
+    finally:
+        chain.close()
+        whole.close()
 
 
 @pytest.mark.parametrize("name", sorted(AGENTS))

@@ -16,6 +16,12 @@ import numpy as np
 CONTACT_EXTRAS = {"max_contact_force": (1,), "table_penetration": (1,)}
 
 
+def mean(values) -> float:
+    """np.mean of a short sequence, to the bit (numpy's sum, then one division), at a fraction of
+    np.mean's call overhead (this runs at every physics step)."""
+    return float(np.add.reduce(np.asarray(values, dtype=float))) / len(values)
+
+
 @dataclass
 class ContactMonitor:
     """Attach with `watch(agent, body)`. The force is the total normal force between the agent's links
@@ -32,23 +38,31 @@ class ContactMonitor:
     _recent: deque = field(default_factory=lambda: deque(maxlen=4))  # the last physics steps' forces
     max_force: float = 0.0  # N
     penetration: float = 0.0  # m
+    touching: bool = False  # whether the hand touched the object at the last physics step
 
     def substep(self) -> None:
-        cps = self.p.getContactPoints(self.agent_body, self.body, physicsClientId=self.cid)
-        self._acc.append(float(sum(c[9] for c in cps)))
+        # one query for all the object's contacts, split by partner: the same points in the same order
+        # (PyBullet walks the same contact manifolds) as one query for the hand and one for the table
+        force, deepest, self.touching = 0, None, False
+        for c in self.p.getContactPoints(self.body, physicsClientId=self.cid):
+            if c[2] == self.agent_body:
+                force += c[9]
+                self.touching = True
+            elif c[2] == self.table and (deepest is None or c[8] < deepest):
+                deepest = c[8]
+        self._acc.append(float(force))
         self._recent.append(self._acc[-1])
-        under = self.p.getContactPoints(self.body, self.table, physicsClientId=self.cid)
-        if under:
-            self.penetration = max(self.penetration, -min(c[8] for c in under))
+        if deepest is not None:
+            self.penetration = max(self.penetration, -deepest)
 
     def force_now(self) -> float:
         """The hand-object force now, filtered like the tick average (mean of the last 4 physics
         steps, one control tick at 240 / 60 Hz): what a guarded move compares with its limit."""
-        return float(np.mean(self._recent)) if self._recent else 0.0
+        return mean(self._recent) if self._recent else 0.0
 
     def tick(self) -> None:
         if self._acc:
-            self.max_force = max(self.max_force, float(np.mean(self._acc)))
+            self.max_force = max(self.max_force, mean(self._acc))
             self._acc.clear()
 
     def extras(self) -> dict[str, np.ndarray]:

@@ -1,8 +1,8 @@
 """Driving an agent in a World: loading, IK, arm motion and gripper closure, and joint recording.
 
-IK runs in a second, kinematics-only PyBullet client holding the same robot, so that resetting joints
-between IK iterations (which is what makes PyBullet's damped-least-squares IK converge accurately)
-never disturbs the physics of the rollout.
+IK runs in a second, kinematics-only PyBullet client holding the robot's chain from its base to the TCP,
+so that resetting joints between IK iterations (which is what makes PyBullet's damped-least-squares IK
+converge accurately) never disturbs the physics of the rollout.
 """
 
 from __future__ import annotations
@@ -13,9 +13,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from affcli.errors import ConfigError
+from affcli.sim.contact import mean
 from affcli.sim.quiet import c_stdout_silenced
 from affcli.sim.robots import AgentSpec
-from affcli.sim.urdf import composed_urdf
+from affcli.sim.urdf import chain_urdf, composed_urdf
 from affcli.sim.world import World
 
 
@@ -50,11 +51,20 @@ def _joint_table(p, body: int, cid: int) -> tuple[dict[str, _Joint], dict[str, i
 
 
 class IKSolver:
-    """Iterative IK for one agent, in its own DIRECT client."""
+    """Iterative IK for one agent, in its own DIRECT client.
 
-    def __init__(self, spec: AgentSpec, urdf: str, base_xyz, base_quat) -> None:
+    The client holds only the chain of links from the base to the TCP (urdf.chain_urdf), not the whole
+    robot: the other branches (fingers, Baxter's left arm and head) cannot move the TCP, and PyBullet's
+    IK costs time with every link and joint of the body (2-4x less for the UR10, KUKA and Baxter). The
+    solutions are the same to the bit: those joints' Jacobian columns are exactly zero, so they add
+    nothing to the damped least-squares sums, and their rest value 0 lies within their limits, so the
+    full model's limit check and null-space term never involved them either (tests/test_robots.py
+    compares both models). `urdf` replaces the model (that comparison)."""
+
+    def __init__(self, spec: AgentSpec, base_xyz, base_quat, urdf: str | None = None) -> None:
         from affcli.sim.quiet import import_pybullet
 
+        urdf = urdf or str(chain_urdf(spec.composition, spec.tcp_link))
         self.p = p = import_pybullet()
         with c_stdout_silenced():
             self.cid = p.connect(p.DIRECT)
@@ -64,6 +74,7 @@ class IKSolver:
         self.movable = [n for n, j in sorted(joints.items(), key=lambda kv: kv[1].index) if not j.fixed]
         self.arm_pos = [self.movable.index(n) for n in spec.arm_joints]  # positions in the IK output vector
         self.joints = joints
+        self._movable_idx = [joints[n].index for n in self.movable]
         self.tcp = links[spec.tcp_link]
         self.lower = [joints[n].lower for n in self.movable]
         self.upper = [joints[n].upper for n in self.movable]
@@ -74,8 +85,7 @@ class IKSolver:
         self.spec = spec
 
     def _set(self, q_full) -> None:
-        for n, v in zip(self.movable, q_full):
-            self.p.resetJointState(self.body, self.joints[n].index, v, physicsClientId=self.cid)
+        self.p.resetJointStatesMultiDof(self.body, self._movable_idx, [[float(v)] for v in q_full], physicsClientId=self.cid)
 
     def fk(self, q_arm) -> tuple[np.ndarray, np.ndarray]:
         q = list(self.rest)
@@ -150,12 +160,16 @@ class Agent:
         self.grip_closed = np.array([spec.gripper.drive[n][1] for n in self.grip_names])
         self.tcp = self.links[spec.tcp_link]
         self.pad_links = {self.links[n] for n in spec.gripper.pads if n in self.links}
-        self.ik = ik or IKSolver(spec, self.urdf, spec.base_xyz, base_quat)
+        self.ik = ik or IKSolver(spec, spec.base_xyz, base_quat)
         self._owns_ik = ik is None
         self.closure_cmd = 0.0
         self.grip_lock = np.full(len(self.grip_idx), np.nan)  # self-locking fingers: most closed angle reached
-        self._closing_sign = np.sign(self.grip_closed - self.grip_open)  # +1 where closing raises the angle
-        self._grip_force = spec.gripper.forces()
+        self._grip_span = self.grip_closed - self.grip_open
+        self._closing_sign = np.sign(self._grip_span)  # +1 where closing raises the angle
+        self._grip_force = np.array(spec.gripper.forces())
+        self._sampled_idx = self.arm_idx + self.grip_idx  # one joint-state read per action sample
+        self._sent = [b"", b""]  # the last arm and finger commands sent (_command)
+        self._self_locking = spec.gripper.self_locking
         # the plan (what the rollout's script asks for: the recorded "commanded" action) and the
         # controller's target (the plan shifted by `offset`, which a guarded move that stopped sets to
         # where the arm was held: the rest of the plan then runs from there, as an arm's controller
@@ -183,7 +197,7 @@ class Agent:
                 p.resetJointState(self.body, self.joints[n].index, v, physicsClientId=cid)
         for n, v in self.spec.gripper.hold.items():
             p.resetJointState(self.body, self.joints[n].index, v, physicsClientId=cid)
-        g = self.grip_open + closure * (self.grip_closed - self.grip_open)
+        g = self.grip_open + closure * self._grip_span
         for i, v in zip(self.grip_idx, g):
             p.resetJointState(self.body, i, float(v), physicsClientId=cid)
         self.q_plan = np.asarray(q_arm, dtype=float)
@@ -203,25 +217,37 @@ class Agent:
                 forces=[max(self.joints[n].effort, 5.0) for n in held if n in self.joints], physicsClientId=cid,
             )
 
-    def _command(self) -> None:
+    def _command(self, g: np.ndarray | None = None) -> None:
+        """Send the arm's target q_cmd and the fingers' target `g` (default: that of closure_cmd).
+
+        A command equal (to the bit) to the last one sent is not sent again: in PyBullet a position
+        command only sets the motors' targets, gains and force limits, so repeating it changes nothing."""
         p, cid = self.p, self.world.cid
-        p.setJointMotorControlArray(
-            self.body, self.arm_idx, p.POSITION_CONTROL, targetPositions=list(self.q_cmd), forces=self.arm_force,
-            physicsClientId=cid,
-        )
-        g = self.grip_open + self.closure_cmd * (self.grip_closed - self.grip_open)
-        force = np.array(self._grip_force)
-        locked = ~np.isnan(self.grip_lock)
-        if locked.any():
-            # a worm-driven finger pushed open past the angle it had reached is held there (the gear
-            # does not back-drive); otherwise it keeps closing with no more than the motor's force
-            back = locked & ((self.grip_lock - self._finger_q()) * self._closing_sign > BACKDRIVE_TOL)
-            g = np.where(back, self.grip_lock, g)
-            force = np.where(back, HOLD_FACTOR * force, force)
-        p.setJointMotorControlArray(
-            self.body, self.grip_idx, p.POSITION_CONTROL, targetPositions=list(g), forces=list(force),
-            physicsClientId=cid,
-        )
+        arm = self.q_cmd.tobytes()
+        if arm != self._sent[0]:
+            p.setJointMotorControlArray(
+                self.body, self.arm_idx, p.POSITION_CONTROL, targetPositions=self.q_cmd.tolist(), forces=self.arm_force,
+                physicsClientId=cid,
+            )
+            self._sent[0] = arm
+        if g is None:
+            g = self.grip_open + self.closure_cmd * self._grip_span
+        force = self._grip_force
+        if self._self_locking:  # (no other fingers ever lock)
+            locked = ~np.isnan(self.grip_lock)
+            if locked.any():
+                # a worm-driven finger pushed open past the angle it had reached is held there (the gear
+                # does not back-drive); otherwise it keeps closing with no more than the motor's force
+                back = locked & ((self.grip_lock - self._finger_q()) * self._closing_sign > BACKDRIVE_TOL)
+                g = np.where(back, self.grip_lock, g)
+                force = np.where(back, HOLD_FACTOR * force, force)
+        fingers = g.tobytes() + force.tobytes()
+        if fingers != self._sent[1]:
+            p.setJointMotorControlArray(
+                self.body, self.grip_idx, p.POSITION_CONTROL, targetPositions=g.tolist(), forces=force.tolist(),
+                physicsClientId=cid,
+            )
+            self._sent[1] = fingers
 
     def _finger_q(self) -> np.ndarray:
         st = self.p.getJointStates(self.body, self.grip_idx, physicsClientId=self.world.cid)
@@ -231,7 +257,7 @@ class Agent:
         """Self-locking fingers: while closing, each driven joint's lock is the most closed angle it
         has reached (a ratchet; _command holds a finger there against the object pushing back).
         Opening releases the locks."""
-        if not self.spec.gripper.self_locking:
+        if not self._self_locking:
             return
         if not closing:
             self.grip_lock[:] = np.nan
@@ -246,14 +272,19 @@ class Agent:
 
     def closure(self) -> float:
         """Measured gripper closure in [0, 1] (mean over driven finger joints)."""
-        span = self.grip_closed - self.grip_open
-        return float(np.clip(np.mean((self._finger_q() - self.grip_open) / span), 0.0, 1.0))
+        return self._closure_of(self._finger_q())
+
+    def _closure_of(self, finger_q: np.ndarray) -> float:
+        return min(max(mean((finger_q - self.grip_open) / self._grip_span), 0.0), 1.0)
 
     def action_sample(self) -> np.ndarray:
-        return np.append(self.arm_q(), self.closure())
+        """Measured arm joints + closure (dof,): arm and fingers read in one call."""
+        st = self.p.getJointStates(self.body, self._sampled_idx, physicsClientId=self.world.cid)
+        q, n = np.array([s[0] for s in st]), len(self.arm_idx)
+        return np.concatenate((q[:n], [self._closure_of(q[n:])]))
 
     def command_sample(self) -> np.ndarray:
-        return np.append(self.q_plan, self.closure_cmd)
+        return np.concatenate((self.q_plan, [self.closure_cmd]))
 
     def recorded_actions(self) -> tuple[np.ndarray, np.ndarray]:
         """(commanded, measured), each (n, dof): the two recordings of this rollout's action."""
@@ -305,26 +336,43 @@ class Agent:
         sub = max(1, int(round(1.0 / (hz * world.dt))))
         steps = max(1, int(round(duration * hz))) * sub
         c0 = self.closure_cmd
+        # every step's targets at once (numpy, elementwise: the same arithmetic as one step at a time,
+        # so the same bits): the plan, the offset (reflex), the arm's command and the closure command
+        s = np.arange(1, steps + 1) / steps
+        plans = offsets = cmds = closures = None
+        if q_path is not None:
+            q_path = np.asarray(q_path, dtype=float)
+            pos = s * (len(q_path) - 1)
+            i = np.floor(pos).astype(int)
+            j = np.minimum(i + 1, len(q_path) - 1)
+            w = pos - i
+            mix = (1 - w)[:, None] * q_path[i] + w[:, None] * q_path[j]
+            if reflex:
+                offsets = mix
+                cmds = np.clip(self.q_plan + offsets, self.lower, self.upper)
+            else:
+                plans = np.clip(mix, self.lower, self.upper)
+                cmds = np.clip(plans + self.offset, self.lower, self.upper)
+            if closure_path is not None:
+                c = np.asarray(closure_path, dtype=float)
+                closures = np.clip((1 - w) * c[i] + w * c[j], 0.0, 1.0)
+        if closure_to is not None:
+            closures = c0 + s * (closure_to - c0)
+        # the fingers' targets: one per step, or the same all along
+        fingers = self.grip_open + (self.closure_cmd if closures is None else closures[:, None]) * self._grip_span
         stopped = False
-        for k in range(1, steps + 1):
-            s = k / steps
-            if q_path is not None:
-                pos = s * (len(q_path) - 1)
-                i = int(math.floor(pos))
-                j = min(i + 1, len(q_path) - 1)
-                w = pos - i
-                if reflex:
-                    self.offset = (1 - w) * q_path[i] + w * q_path[j]
-                else:
-                    self.q_plan = np.clip((1 - w) * q_path[i] + w * q_path[j], self.lower, self.upper)
-                if not stopped:
-                    self.q_cmd = np.clip(self.q_plan + self.offset, self.lower, self.upper)
-                if closure_path is not None:
-                    self.closure_cmd = float(np.clip((1 - w) * closure_path[i] + w * closure_path[j], 0.0, 1.0))
+        for k in range(steps):
+            if plans is not None:
+                self.q_plan = plans[k]
+            if offsets is not None:
+                self.offset = offsets[k]
+            if cmds is not None and not stopped:
+                self.q_cmd = cmds[k]
+            if closures is not None:
+                self.closure_cmd = float(closures[k])
             if closure_to is not None:
-                self.closure_cmd = c0 + s * (closure_to - c0)
                 self._update_locks(closing=closure_to > c0)
-            self._command()
+            self._command(fingers if closures is None else fingers[k])
             world.step(1)
             for hook in self.substep_hooks:
                 hook()
@@ -332,7 +380,7 @@ class Agent:
                 stopped = True
                 self.q_cmd = self.arm_q()  # hold where the guard tripped
                 self._command()
-            if k % sub == 0:
+            if (k + 1) % sub == 0:
                 self.commanded.append(self.command_sample())
                 self.recording.append(self.action_sample())
                 for hook in self.tick_hooks:
@@ -388,10 +436,10 @@ class AgentFactory:
         self.loaded: list[Agent] = []
 
     def load(self, spec: AgentSpec) -> Agent:
-        urdf = str(composed_urdf(spec.composition))
+        urdf = str(chain_urdf(spec.composition, spec.tcp_link))
         if urdf not in self._ik:
             p = self.world.p
-            self._ik[urdf] = IKSolver(spec, urdf, spec.base_xyz, p.getQuaternionFromEuler([0, 0, spec.base_yaw]))
+            self._ik[urdf] = IKSolver(spec, spec.base_xyz, p.getQuaternionFromEuler([0, 0, spec.base_yaw]))
         agent = Agent(self.world, spec, ik=self._ik[urdf])
         self.loaded.append(agent)
         return agent

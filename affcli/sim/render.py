@@ -35,7 +35,7 @@ class Scene:
         from affcli.sim.control import Agent, IKSolver
         from affcli.sim.robots import AgentSpec, get_agent
         from affcli.sim.scenarios.move import start_state
-        from affcli.sim.urdf import Composition, composed_urdf
+        from affcli.sim.urdf import Composition
         from affcli.sim.world import World
 
         self.world = World()
@@ -47,8 +47,8 @@ class Scene:
         c = spec.composition
         shown = AgentSpec(**{**spec.__dict__, "composition": Composition(c.base, c.mounts, c.extras, strip_visual=False)})
         base_quat = p.getQuaternionFromEuler([0, 0, spec.base_yaw])
-        # the display robot never solves IK: the (faster to load) collision-only model's solver will do
-        self._ik = IKSolver(spec, str(composed_urdf(spec.composition)), spec.base_xyz, base_quat)
+        # the display robot never solves IK: the solver of the (faster to load) collision-only model's arm will do
+        self._ik = IKSolver(spec, spec.base_xyz, base_quat)
         self.robot = Agent(self.world, shown, ik=self._ik)
         self.home = np.array(spec.home)
         self.base = (list(spec.base_xyz), list(base_quat))

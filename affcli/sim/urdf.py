@@ -3,11 +3,13 @@
 Composition happens at run time from the installed packages (example-robot-data, airo-models) and our
 own assets: mesh paths are made absolute, visual shapes are dropped (the camera must not see robots, and
 loading is ~20x faster without them), and the parts are joined with fixed joints. The composed file is
-cached under a content-hash name so parallel workers share it.
+cached under a content-hash name so parallel workers share it. `chain_urdf` cuts a composed model down
+to the chain from its base to one link (the IK model: control.IKSolver).
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
 import re
@@ -188,9 +190,43 @@ def cache_dir() -> Path:
     return d
 
 
+def kinematic_chain(root: ET.Element, tip_link: str) -> ET.Element:
+    """The model cut down to the links and joints from its root to `tip_link` (in place): what the
+    pose of that link depends on. Every other branch (fingers, a second arm, a head) goes."""
+    if tip_link not in {l.get("name") for l in root.findall("link")}:
+        raise ConfigError(f"model has no link {tip_link!r}")
+    parent_joint = {j.find("child").get("link"): j for j in root.findall("joint")}
+    links, joints = {tip_link}, set()
+    link = tip_link
+    while link in parent_joint:
+        joint = parent_joint[link]
+        joints.add(joint.get("name"))
+        link = joint.find("parent").get("link")
+        links.add(link)
+    for el in list(root):
+        if (el.tag == "link" and el.get("name") not in links) or (el.tag == "joint" and el.get("name") not in joints):
+            root.remove(el)
+    return root
+
+
 def composed_urdf(comp: Composition) -> Path:
     """Write (once) and return the path of the composed URDF."""
-    text = ET.tostring(compose(comp), encoding="unicode")
+    return _cached_file(_urdf_text(comp, None))
+
+
+def chain_urdf(comp: Composition, tip_link: str) -> Path:
+    """Write (once) and return the path of the composed model cut down to its chain to `tip_link`."""
+    return _cached_file(_urdf_text(comp, tip_link))
+
+
+@functools.cache
+def _urdf_text(comp: Composition, tip_link: str | None) -> str:
+    # memoised: composing parses every part's XML, and agents are loaded once per rollout
+    root = compose(comp)
+    return ET.tostring(root if tip_link is None else kinematic_chain(root, tip_link), encoding="unicode")
+
+
+def _cached_file(text: str) -> Path:
     digest = hashlib.sha256(text.encode()).hexdigest()[:16]
     path = cache_dir() / f"{digest}.urdf"
     if not path.exists():

@@ -105,8 +105,13 @@ class MotionRecorder:
     def __call__(self) -> None:
         now = self.position()
         self.effect.append(now - self.start)
-        if self.agent_body is not None and self.p.getContactPoints(self.agent_body, self.body, physicsClientId=self.cid):
+        if self.agent_body is not None and self._touching():
             self.last_contact = now
+
+    def _touching(self) -> bool:
+        if self.contact is not None:  # it has just read the contacts of this physics step
+            return self.contact.touching
+        return bool(self.p.getContactPoints(self.agent_body, self.body, physicsClientId=self.cid))
 
     def travel_after_contact(self) -> float:
         """Horizontal distance from the last contact to now (m); all of the motion if never touched."""
