@@ -3,8 +3,8 @@
 Why: torch's default is one thread per core, and its threads wait for each other at the end of
 every op. When another process holds a core (a collection beside a training run, or a second
 training run: `affcli report` and users do both), the thread on that core runs late and every op
-waits for it: a training run beside a 2-worker collection ran at 0.6 steps/s, against 8-10 with one
-thread (docs/performance.md, "Sharing the cores").
+waits for it: a grasp training run with 2 threads went from 10.4 steps/s alone to 0.87 beside a
+2-worker collection; with 1 thread it ran at 7.1 there (docs/performance.md, "Sharing the cores").
 
 The free cores are measured from /proc/stat (Linux): the busy time of the cores this process may run
 on, minus this process's own CPU time, over a short window. Where that cannot be read, every usable
@@ -27,9 +27,14 @@ WINDOW_S = 0.2  # the measuring window: long enough for 10 ms clock ticks to cou
 CLOCK_TICK = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
 
 
+def _cpus() -> set[int]:
+    """The CPUs this process may run on (its affinity; every CPU where that cannot be read)."""
+    return os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else set(range(os.cpu_count() or 1))
+
+
 def usable_cores() -> int:
     """Cores this process may run on: its CPU affinity, capped by a cgroup (v2) CPU quota."""
-    n = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    n = len(_cpus())
     try:
         quota, period = Path("/sys/fs/cgroup/cpu.max").read_text().split()
         if quota != "max":
@@ -59,7 +64,7 @@ class LoadMeter:
     /proc/stat cannot be read): busy ticks of this process's cores minus its own CPU time."""
 
     def __init__(self) -> None:
-        self.cpus = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else set(range(os.cpu_count() or 1))
+        self.cpus = _cpus()
         self._last = self._snapshot()
 
     def _snapshot(self) -> tuple[int | None, float, float]:

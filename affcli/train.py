@@ -50,7 +50,7 @@ class TrainRun:
     kind: str = BLENDED  # or a baseline: CONCAT, KNN (affcli/model/kinds.py)
     baseline: BaselineConfig = field(default_factory=BaselineConfig)  # options of baseline-concat
     objects: list[str] | None = None  # train on these objects only (names or families); None = all
-    threads: int | None = None  # --threads: also overrides a resumed run's setting (it is not part of the model)
+    threads: int | None = None  # --threads: overrides train.threads, a resumed run's too (it is not part of the model)
 
 
 def default_run_dir(dataset: Path) -> Path:
@@ -172,7 +172,7 @@ def fit(s: Session, run_dir: Path, progress: bool = True) -> Path:
     best = _best_score(run_dir)
     t0 = time.perf_counter()
     saved_at = time.monotonic()
-    governor = threads.Governor(tcfg.threads if s.device.type == "cpu" else 1, s.threads)
+    governor = threads.Governor(tcfg.threads, s.threads) if s.device.type == "cpu" else None  # (CPU threads only)
     with _progress(progress, s.step, tcfg.steps) as bar, _DeferredInterrupt() as interrupt:
         task = bar.add_task("train", total=tcfg.steps, completed=s.step, loss="-", info="")
         s.model.train()
@@ -180,7 +180,8 @@ def fit(s: Session, run_dir: Path, progress: bool = True) -> Path:
             _save_latents(s, run_dir)  # the initial latents: where the PCA figure's trajectories start
         while s.step < tcfg.steps:
             loss, per = train_step(s)
-            s.threads = governor.update()  # another process may have taken (or left) cores
+            if governor is not None:
+                s.threads = governor.update()  # another process may have taken (or left) cores
             done = s.step == tcfg.steps
             if s.step % tcfg.eval_every == 0 or done:
                 s.model.eval()
@@ -356,7 +357,8 @@ def train(run: TrainRun, progress: bool = True, steps_override: int | None = Non
     """Train (or resume) a run; returns the final checkpoint folder."""
     out = Path(run.out) if run.out is not None else default_run_dir(run.dataset)
     # a fresh run checks its dataset before make_run_dir may clear an old run (--overwrite)
-    fresh = lambda: new_record(run.dataset, run.model, run.train, run.kind, run.baseline, run.objects)  # noqa: E731
+    tcfg = run.train if run.threads is None else replace(run.train, threads=run.threads)
+    fresh = lambda: new_record(run.dataset, run.model, tcfg, run.kind, run.baseline, run.objects)  # noqa: E731
     record = None if run.resume else fresh()
     with writer_lock(out, "the run (with --resume)"):
         ckpt, clear = check_run_dir(out, run.resume, run.overwrite)

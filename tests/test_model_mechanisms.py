@@ -33,6 +33,11 @@ def _norm(ro: Rollouts) -> Normalizer:
     return Normalizer.fit(ro, np.arange(ro.n))
 
 
+def _image_rows(ro: Rollouts, images) -> np.ndarray:
+    """The store row each batch image (B, 1, H, W) shows: rows are told apart by their value (0.1 x row)."""
+    return np.rint(_norm(ro).denorm("object", images[:, 0, :1, :1].numpy().reshape(-1, 1)) / 0.1)[:, 0].astype(int)
+
+
 def test_val_rows_come_from_training_rows_of_every_group():
     ro = _rollouts(["object", "outcome"])
     train = ro.train_mask()
@@ -75,10 +80,7 @@ def test_the_image_of_object_comes_from_the_same_object_but_not_the_anchor():
     s = _sampler(ro)
     own = s.draw(np.random.default_rng(3), 500, 10, 5, 1.0)
     other = s.draw(np.random.default_rng(3), 500, 10, 5, 1.0, image_of_object=True)
-    # rows are told apart by their image value (0.1 x row); the effect row is the anchor's
-    norm = _norm(ro)
-    row_of = lambda img: np.rint(norm.denorm("object", img[:, 0, :1, :1].numpy().reshape(-1, 1)) / 0.1)[:, 0].astype(int)  # noqa: E731
-    rows_own, rows_other = row_of(own.image), row_of(other.image)
+    rows_own, rows_other = _image_rows(ro, own.image), _image_rows(ro, other.image)  # the effect row is the anchor's
     assert np.array_equal(ro.object[rows_own], ro.object[rows_other])  # the same object (same anchors)
     assert (rows_own != rows_other).mean() > 0.9  # but almost never the anchor's own image
     assert ro.train_mask()[rows_other].all()  # and only from the set's own rows

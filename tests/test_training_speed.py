@@ -10,7 +10,7 @@ from affcli import threads
 from affcli.model.cnmp import BlendedCNMP
 from affcli.model.config import ModelConfig
 
-from test_model_mechanisms import _norm, _rollouts, _sampler
+from test_model_mechanisms import _image_rows, _rollouts, _sampler
 
 
 def _model(s):
@@ -34,11 +34,9 @@ def test_shared_images_are_one_rollout_of_the_samples_own_object_per_batch():
     own = s.draw(np.random.default_rng(3), 200, 5, 4, 1.0)
     shared = s.draw(np.random.default_rng(3), 200, 5, 4, 1.0, image_of_object=True, share_images=True)
     assert len(shared.unique_image) == 2  # two objects, one image each
-    norm = _norm(ro)
-    row_of = lambda img: np.rint(norm.denorm("object", img[:, 0, :1, :1].numpy().reshape(-1, 1)) / 0.1)[:, 0].astype(int)  # noqa: E731
-    assert np.array_equal(ro.object[row_of(own.image)], ro.object[row_of(shared.image)])
+    assert np.array_equal(ro.object[_image_rows(ro, own.image)], ro.object[_image_rows(ro, shared.image)])
     # from one batch to the next, the image of an object is another of its rollouts
-    seen = {int(row_of(s.draw(np.random.default_rng(k), 8, 5, 4, 1.0, image_of_object=True,
+    seen = {int(_image_rows(ro, s.draw(np.random.default_rng(k), 8, 5, 4, 1.0, image_of_object=True,
                                share_images=True).unique_image[:1])[0]) for k in range(30)}
     assert len(seen) > 5
 

@@ -28,7 +28,7 @@ def report(
     draws: int = typer.Option(5, "--draws", min=1, help="Evaluation draws per run."),
     seed: int = typer.Option(0, "--seed", min=0, max=2**32 - 1, help="Seed of the collection when the dataset is missing (training seeds are 0..seeds-1)."),
     rollouts_per_object: Optional[int] = typer.Option(None, "--rollouts-per-object", min=1, help="Collection size when the dataset is missing (small runs)."),
-    threads: int = typer.Option(0, "--threads", min=0, help="torch threads per run (0 = one per free core, measured when each run starts)."),
+    threads: int = typer.Option(0, "--threads", min=0, help="torch threads per run (0 = one per free core, re-measured every 5 s)."),
 ) -> None:
     from affcli.errors import ConfigError
     from affcli.report import BASELINES, ReportPlan, build_report

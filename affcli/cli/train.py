@@ -25,7 +25,7 @@ def train(
     model: str = typer.Option("blended-cnmp", "--model", help="blended-cnmp (ours), baseline-concat (Zambelli-style concatenation) or knn (nearest training rollout)."),
     loss: str = typer.Option("nll", "--loss", help="baseline-concat: nll or mse."),
     time: bool = typer.Option(True, "--time/--no-time", help="baseline-concat: append the step's time features to its input."),
-    threads: Optional[int] = typer.Option(None, "--threads", min=0, help="torch CPU threads (0 = one per free core, measured at the start; the default). Also on --resume."),
+    threads: Optional[int] = typer.Option(None, "--threads", min=0, help="torch CPU threads (0 = one per free core, re-measured every 5 s; the default). Also on --resume."),
     objects: Optional[list[str]] = typer.Option(None, "--objects", help="Train on these objects only (names or families, e.g. roll's cylinder); repeatable."),
 ) -> None:
     from affcli.cli.console import echo_checkpoint
@@ -42,8 +42,6 @@ def train(
         typer.echo("affcli: --resume continues with the run's own configuration; only --steps is taken from the command line", err=True)
     check_kind(model)
     names = [o for item in objects or [] for o in item.split(",") if o.strip()] or None
-    if threads is not None:
-        tcfg.threads = threads
     run = TrainRun(dataset, out, mcfg, tcfg, resume, overwrite, model, BaselineConfig(loss, time).validate(), names,
                    threads)
     path = run_train(run, progress=not quiet,

@@ -117,7 +117,7 @@ class TrainConfig:
     latents_every: int = 100  # steps between dumps of every training tuple's latent (0 = never)
     seed: int = 0
     device: str = "auto"  # auto = cuda when available, else cpu
-    threads: int = 0  # torch CPU threads (0 = one per free core, measured when the run starts; affcli/threads.py)
+    threads: int = 0  # torch CPU threads (0 = one per free core, re-measured every 5 s; affcli/threads.py)
 
     def validate(self) -> TrainConfig:
         for name in ("steps", "batch_size", "max_obs", "n_targets", "eval_every", "checkpoint_every"):

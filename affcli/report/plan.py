@@ -33,7 +33,7 @@ class ReportPlan:
     draws: int = 5
     seed: int = 0  # seed of the collection (when the dataset is missing)
     rollouts_per_object: int | None = None  # collection size override (tiny runs in tests)
-    threads: int = 0  # torch threads per run (0 = one per free core, measured when each run starts)
+    threads: int = 0  # torch threads per run (0 = one per free core, re-measured every 5 s; affcli/threads.py)
 
     def validate(self) -> ReportPlan:
         if self.scenario not in SCENARIOS:

@@ -65,8 +65,6 @@ def ensure_run(plan: ReportPlan, name: str, kind: str = BLENDED, seed: int = 0,
     tcfg.seed = seed
     if (steps or plan.steps) is not None:
         tcfg.steps = steps or plan.steps
-    if plan.threads:
-        tcfg.threads = plan.threads
     out = plan.runs / name
     done = finished(out)
     if done is not None:
