@@ -7,7 +7,9 @@ content does not depend on the worker, on what ran before, or on whether the run
 
 from __future__ import annotations
 
+import contextlib
 import functools
+import json
 import multiprocessing as mp
 import os
 import signal
@@ -36,6 +38,8 @@ class CollectConfig:
     objects: list[str] | None = None  # keep only these objects (e.g. a transfer demo)
     agents: list[str] | None = None  # keep only these agents
     overrides: dict = field(default_factory=dict)  # scenario-specific filters (e.g. directions)
+    engine: str = "local"  # "local": a process pool here; "ray": Ray tasks on a cluster (affcli/ray_cluster.py)
+    address: str | None = None  # the Ray cluster (None: found or started locally; "auto"; "HOST:PORT")
 
 
 def scenario_config(cc: CollectConfig) -> dict:
@@ -159,6 +163,18 @@ def _worker_run(job: tuple[int, dict, int]) -> dict[str, np.ndarray]:
     return row
 
 
+def _ray_rollout(name: str, cfg: dict, job: tuple[int, dict, int]) -> dict[str, np.ndarray]:
+    """One rollout as a Ray task. A Ray worker process runs many tasks, perhaps of several
+    collections: it builds its world once per (scenario, config) and keeps it for the next task."""
+    key = (name, json.dumps(cfg, sort_keys=True, default=str))
+    if _W.get("key") != key:
+        if "world" in _W:
+            _W.pop("world").close()
+        _worker_init(name, cfg)
+        _W["key"] = key
+    return _worker_run(job)
+
+
 def other_channel(cfg: dict) -> str:
     """The recording of the action that joints/<agent> does not hold (kept beside it under this name)."""
     return next(c for c in ACTION_CHANNELS if c != action_channel(cfg))
@@ -180,18 +196,22 @@ def collect(cc: CollectConfig, progress: bool = True):
     """Collect (or resume) the dataset; returns the finalized DatasetStore."""
     from affcli.data.store import DatasetStore
 
+    from affcli.ray_cluster import check_engine
+
+    check_engine(cc.engine, cc.address)  # Ray missing or --address without it: refused before anything is written
     cfg = scenario_config(cc)
     manifest, arrays, items = layout(cc.scenario, cfg, cc.seed)
     _preflight(cc.scenario, cfg)  # what can refuse the collection does so before the store is touched
     # demonstrations (move --demos) default to their own store, never over the robot rollouts
     out = Path(cc.out) if cc.out is not None else default_out(cc.scenario + ("-demos" if cfg.get("demos") else ""))
-    with writer_lock(out, "the collection"):  # one writer per store (affcli/lock.py)
+    # the engine is reached before the store is touched: an unreachable cluster leaves nothing behind
+    with writer_lock(out, "the collection"), _engine(cc) as ray:  # one writer per store (affcli/lock.py)
         store = DatasetStore.open_or_resume(out, manifest, arrays, len(items), overwrite=cc.overwrite)
         start = store.committed
         jobs = [(i, items[i], item_seed(cc.seed, i)) for i in range(start, len(items))]
-        workers = max(1, min(cc.workers or os.cpu_count() or 1, len(jobs) or 1))
         if jobs:
-            _run_jobs(store, cc.scenario, cfg, jobs, workers, progress, start, len(items))
+            with _results(cc, cfg, jobs, ray) as results:
+                _commit(store, cc.scenario, results, progress, start, len(items))
         if not store.complete:
             store.finalize()
     return store
@@ -211,14 +231,55 @@ def _preflight(name: str, cfg: dict) -> None:
         mod.preflight(world, cfg, AgentFactory(world).load)
 
 
-def _run_jobs(store, name, cfg, jobs, workers, progress, start, total) -> None:
+@contextlib.contextmanager
+def _engine(cc: CollectConfig):
+    """The connected `ray` module for --engine ray (a cluster started here stops on exit), else None."""
+    if cc.engine != "ray":
+        yield None
+        return
+    from affcli.ray_cluster import connect
+
+    with connect(cc.address) as ray:
+        yield ray
+
+
+@contextlib.contextmanager
+def _results(cc: CollectConfig, cfg: dict, jobs: list[tuple[int, dict, int]], ray=None):
+    """An iterator over the jobs' rows in plan order: Ray tasks when `ray` is given, else local worker
+    processes, which are stopped when the block exits."""
+    if ray is not None:
+        from affcli.ray_cluster import cluster_cpus, ordered_map
+
+        # --workers caps the rollouts running at once; by default twice the cluster's CPUs are
+        # queued, so no CPU idles while a late result holds up the plan-order commit
+        in_flight = cc.workers or 2 * cluster_cpus(ray)
+        yield ordered_map(ray, _ray_rollout, ((cc.scenario, cfg, job) for job in jobs), in_flight)
+        return
+    workers = max(1, min(cc.workers or os.cpu_count() or 1, len(jobs)))
+    if workers == 1:
+        _worker_init(cc.scenario, cfg)
+        try:
+            yield map(_worker_run, jobs)
+        finally:  # the in-process worker: disconnect its PyBullet client
+            _W.pop("world").close()
+            _W.clear()
+        return
+    pool = mp.get_context("spawn").Pool(workers, initializer=_worker_init, initargs=(cc.scenario, cfg, True))
+    try:
+        yield pool.imap(_worker_run, jobs, chunksize=1)  # results arrive in plan order
+    finally:
+        pool.terminate()
+        pool.join()
+
+
+def _commit(store, name: str, results, progress: bool, start: int, total: int) -> None:
+    """Append the rows as they come, COMMIT_EVERY at a time, with a progress bar."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
     from rich.console import Console
 
     columns = (TextColumn(f"collect {name}"), BarColumn(), MofNCompleteColumn(),
                TextColumn("{task.fields[rate]} rollouts/s"), TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn())
-    pool = None
     buffer: list[dict] = []
 
     def flush() -> None:
@@ -229,12 +290,6 @@ def _run_jobs(store, name, cfg, jobs, workers, progress, start, total) -> None:
     with Progress(*columns, console=Console(stderr=True), disable=not progress, transient=False) as bar:
         task = bar.add_task("", total=total, completed=start, rate="-")
         try:
-            if workers == 1:
-                _worker_init(name, cfg)
-                results = map(_worker_run, jobs)
-            else:
-                pool = mp.get_context("spawn").Pool(workers, initializer=_worker_init, initargs=(name, cfg, True))
-                results = pool.imap(_worker_run, jobs, chunksize=1)  # results arrive in plan order
             for k, row in enumerate(results, 1):
                 buffer.append(row)
                 if len(buffer) >= COMMIT_EVERY:
@@ -245,10 +300,3 @@ def _run_jobs(store, name, cfg, jobs, workers, progress, start, total) -> None:
         except KeyboardInterrupt:
             flush()  # keep the rollouts that finished before the interrupt; resume starts after them
             raise
-        finally:
-            if pool is not None:
-                pool.terminate()
-                pool.join()
-            elif "world" in _W:  # the in-process worker: disconnect its PyBullet client
-                _W.pop("world").close()
-                _W.clear()

@@ -23,13 +23,13 @@ PKG = Path(__file__).resolve().parents[1] / "affcli"
 # docs/architecture.md, "Layers": a unit may import itself and the units of lower layers only.
 LAYERS = [
     {"errors"},
-    {"affcli", "io", "lock", "paper", "threads"},
+    {"affcli", "io", "lock", "paper", "threads", "ray_cluster", "distributed"},
     {"model"},
     {"data", "sim"},
     {"run_record"},
     {"checkpoint"},
     {"evaluation", "query"},
-    {"analysis", "collect", "train", "pick"},
+    {"analysis", "collect", "recordings", "train", "pick"},
     {"transfer", "imitation"},
     {"execution"},
     {"report"},
