@@ -10,7 +10,7 @@ trap 'rm -rf "$tmp"' EXIT
 "$PY" -m venv "$tmp/venv"
 "$tmp/venv/bin/python" -m pip install -q --upgrade pip
 "$tmp/venv/bin/python" -m pip install -q "torch==2.13.0"
-"$tmp/venv/bin/python" -m pip install -q ".[test]"
+"$tmp/venv/bin/python" -m pip install -q ".[test,ray]"
 "$tmp/venv/bin/python" -m pytest -q
 {
   echo "# The tested set of dependency versions: scripts/setup.sh installs with -c constraints.txt."

@@ -19,6 +19,6 @@ fi
 . .venv/bin/activate
 python -m pip install -q --upgrade pip 2>/dev/null || true
 python -m pip install -q -c constraints.txt "torch==2.13.0" 2>&1 | grep -v "^WARNING: Location" || true
-python -m pip install -q -c constraints.txt -e ".[test]" 2>&1 | grep -v "^WARNING: Location" || true
+python -m pip install -q -c constraints.txt -e ".[test,ray]" 2>&1 | grep -v "^WARNING: Location" || true
 python -c "import affcli, torch, pybullet, zarr, open3d" 2>/dev/null 1>&2 || { echo "setup: import check failed" >&2; exit 1; }
 echo "setup: ok (.venv)" >&2
