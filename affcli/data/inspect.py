@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from affcli.data.schema import schema_version
 from affcli.data.store import DatasetStore
 from affcli.errors import InputError, StoreError
 
@@ -50,6 +51,8 @@ def dataset_info(store: DatasetStore) -> dict[str, Any]:
         "path": str(store.path),
         "scenario": m["scenario"],
         "status": m["status"],
+        "schema_version": schema_version(m),
+        "derivation": m.get("derivation"),  # where a merged, filtered, split or migrated store came from
         "rollouts": store.committed,
         "n_rows": store.n_rows,
         "T": m.get("T"),
@@ -67,14 +70,17 @@ def rollout_summary(store: DatasetStore, index: int) -> dict[str, str]:
     """Names of the agent, object, action and outcome of one committed rollout."""
     if not 0 <= index < store.committed:
         raise InputError(f"rollout {index} is out of range: {store.path} has {store.committed} rollouts")
+    return row_names(store, np.array([index]))[0]
+
+
+def row_names(store: DatasetStore, rows: np.ndarray) -> list[dict[str, str]]:
+    """Names of the agent, object, action and outcome of each of the given committed rows."""
     m = store.manifest
-    row = [index]
-    return {
-        "agent": _entry(store, "agents", list(m["agents"]), int(store.read("agent", row)[0])),
-        "object": _entry(store, "objects", m["objects"], int(store.read("object", row)[0]))["name"],
-        "action": _entry(store, "actions", m["actions"], int(store.read("action", row)[0])),
-        "outcome": _entry(store, "outcomes", m["outcomes"], int(store.read("outcome", row)[0])),
-    }
+    tables = {"agent": ("agents", list(m["agents"])), "object": ("objects", [o["name"] for o in m["objects"]]),
+              "action": ("actions", m["actions"]), "outcome": ("outcomes", m["outcomes"])}
+    codes = {key: store.read(key, rows).tolist() for key in tables}
+    return [{key: _entry(store, table, entries, int(codes[key][i])) for key, (table, entries) in tables.items()}
+            for i in range(len(rows))]
 
 
 def _entry(store: DatasetStore, table: str, entries: list, code: int) -> Any:
@@ -147,6 +153,66 @@ def show_rollout(store: DatasetStore, index: int, out_png: str | Path) -> Path:
         raise InputError(f"cannot write {out}: directory {out.parent} does not exist")
     atomic_savefig(fig, out, dpi=100, format="png")
     return out
+
+
+MAX_SHEET = 100  # rollouts on one contact sheet: beyond it the tiles are too small to read
+
+
+def show_rollouts(store: DatasetStore, rollouts: str | None, per_outcome: int | None, out_png: str | Path) -> list[Path]:
+    """Plot many rollouts: a contact sheet of their depth images (each labelled object, agent, outcome)
+    at `out_png`, and their effect trajectories overlaid, coloured by outcome, at `<stem>-effects.png`.
+    The rollouts are a row list (data/rows.py) or the first `per_outcome` rows of each outcome."""
+    from matplotlib.figure import Figure
+
+    from affcli.data.rows import parse_rows
+    from affcli.io import atomic_savefig
+
+    m = store.manifest
+    outcome = store.read("outcome")  # (N,) codes
+    if per_outcome is not None:
+        rows = np.sort(np.concatenate([np.flatnonzero(outcome == c)[:per_outcome] for c in range(len(m["outcomes"]))]))
+    else:
+        rows = parse_rows(rollouts or "", store.committed)
+    if rows.size == 0 or rows.size > MAX_SHEET:
+        raise InputError(f"{rows.size} rollouts selected; a contact sheet shows 1..{MAX_SHEET}")
+    out = Path(out_png)
+    effects_png = out.with_name(f"{out.stem}-effects.png")
+    names = row_names(store, rows)
+    depth = store.read("depth", rows)  # (n, H, W) metres
+    effect = store.read("effect", rows).reshape(len(rows), -1, m.get("effect", {}).get("dim", 1))  # (n, T, d)
+
+    cols = int(np.ceil(np.sqrt(len(rows))))
+    grid = int(np.ceil(len(rows) / cols))
+    sheet = Figure(figsize=(1.9 * cols, 2.1 * grid + 0.4), layout="constrained")
+    axes = sheet.subplots(grid, cols, squeeze=False).ravel()
+    lo, hi = float(depth.min()), float(depth.max())  # one colour scale, so the tiles compare
+    for ax, i, image, n in zip(axes, rows, depth, names):
+        ax.imshow(image, cmap="viridis", vmin=lo, vmax=hi)
+        ax.set_title(f"{i}: {n['object']}\n{n['agent']} → {n['outcome']}", fontsize=7)
+    for ax in axes:
+        ax.set_axis_off()
+    sheet.suptitle(f"{store.path.name}: depth before the action, {lo:.3f}..{hi:.3f} m")
+
+    info = m.get("effect", {})
+    dim = effect.shape[2]
+    fig = Figure(figsize=(4.5 * dim, 3.8), layout="constrained")
+    panels = fig.subplots(1, dim, squeeze=False)[0]
+    colours = {name: f"C{k}" for k, name in enumerate(m["outcomes"])}
+    t = np.linspace(0.0, 1.0, effect.shape[1])
+    for k, ax in enumerate(panels):
+        for trajectory, n in zip(effect, names):
+            ax.plot(t, trajectory[:, k], color=colours[n["outcome"]], alpha=0.6, linewidth=1)
+        ax.set_xlabel("normalised time t")
+        ax.set_ylabel(f"{info.get('name', 'effect')}[{k}] [{info.get('units', '?')}]")
+    shown = sorted({n["outcome"] for n in names}, key=m["outcomes"].index)
+    from matplotlib.lines import Line2D
+
+    panels[-1].legend([Line2D([], [], color=colours[o]) for o in shown],
+                      [f"{o} ({sum(n['outcome'] == o for n in names)})" for o in shown], fontsize="small")
+    fig.suptitle(f"{store.path.name}: effect of {len(rows)} rollouts by outcome")
+    atomic_savefig(sheet, out, dpi=100, format="png")
+    atomic_savefig(fig, effects_png, dpi=100, format="png")
+    return [out, effects_png]
 
 
 def _as_trajectory(values: np.ndarray) -> np.ndarray:

@@ -50,6 +50,7 @@ from zarr.storage import LocalStore
 
 from affcli import __version__
 from affcli.data.manifest import ARRAY_SCHEMA, MANIFEST_ATTR, TABLE_KEYS, array_metadata, code_table_sizes, is_int, json_kind, manifest_problems
+from affcli.data.schema import check_schema_version, upgrade_manifest
 from affcli.data.stats import compute_stats, stats_problems
 from affcli.errors import InputError, StoreError, error_text
 from affcli.io import nearest_existing
@@ -69,7 +70,7 @@ REQUIRED_KEYS = (
 # Keys the store owns: whatever the caller puts there is replaced.
 OWNED_KEYS = (
     "format", "format_version", "affcli_version", "zarr_version", "created", "status",
-    "n_rows", "committed", "arrays", "stats", "config_hash",
+    "n_rows", "committed", "arrays", "stats", "config_hash", "schema_version",
 )
 # Chunking: at most this many rows per chunk, and keep a chunk near or below this many bytes
 # (a 128x128 float32 depth row is 64 KiB, so 64 rows make a 4 MiB chunk).
@@ -145,21 +146,12 @@ class DatasetStore:
             raise InputError(f"n_rows must be a non-negative integer, got {n_rows!r}")
         n_rows = int(n_rows)
 
-        if _occupied(path):
-            if _read_manifest_or_none(path) is None:
-                raise StoreError(f"{path} exists and is not an affcli dataset; refusing to overwrite it")
-            if not overwrite:
-                raise StoreError(f"{path} already exists; use --overwrite to replace it")
-            foreign = _foreign_entries(path)
-            if foreign:
-                raise StoreError(f"{path} holds files that affcli did not write ({', '.join(foreign[:3])}); "
-                                 "refusing to delete them: move them out or choose another --out")
-        _check_writable(path)
+        check_output(path, overwrite)
         if _occupied(path):
             shutil.rmtree(path)  # only reached for an affcli store with overwrite=True
         path.parent.mkdir(parents=True, exist_ok=True)
 
-        full = dict(caller)
+        full = upgrade_manifest(caller)  # new stores state the current schema (data/schema.py)
         full.update(
             format=FORMAT,
             format_version=FORMAT_VERSION,
@@ -240,6 +232,7 @@ class DatasetStore:
                 f"{path}: dataset format version {version!r} is not supported "
                 f"(this affcli {__version__} reads version {FORMAT_VERSION})"
             )
+        check_schema_version(path, manifest)
         store = cls(path, group, manifest, writable=writable)
         if check:
             problems = store._structure_problems() + manifest_problems(manifest)
@@ -363,6 +356,14 @@ class DatasetStore:
         stats = compute_stats(self) if stats is None else stats
         self._manifest["stats"] = _plain_json(stats)
         self._manifest["status"] = "complete"
+        self._write_manifest()
+
+    def upgrade(self) -> None:
+        """Rewrite the manifest as the current schema version (data/schema.py) in one atomic write:
+        until it lands the store is the old version, after it the new one; no row is touched."""
+        if not self._writable:
+            raise StoreError(f"{self.path} was opened read-only")
+        self._manifest = upgrade_manifest(self._manifest)
         self._write_manifest()
 
     # ------------------------------------------------------------------ reading
@@ -543,6 +544,22 @@ class DatasetStore:
 
 
 # ---------------------------------------------------------------------- helpers
+
+
+def check_output(path: Path, overwrite: bool) -> None:
+    """StoreError unless a new store may be written at path: free, or (with overwrite) an affcli
+    store holding nothing affcli did not write; and its folder is writable. Nothing is changed."""
+    path = Path(path)
+    if _occupied(path):
+        if _read_manifest_or_none(path) is None:
+            raise StoreError(f"{path} exists and is not an affcli dataset; refusing to overwrite it")
+        if not overwrite:
+            raise StoreError(f"{path} already exists; use --overwrite to replace it")
+        foreign = _foreign_entries(path)
+        if foreign:
+            raise StoreError(f"{path} holds files that affcli did not write ({', '.join(foreign[:3])}); "
+                             "refusing to delete them: move them out or choose another --out")
+    _check_writable(path)
 
 
 def _check_manifest_input(manifest: dict[str, Any]) -> dict[str, Any]:
