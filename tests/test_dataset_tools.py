@@ -116,9 +116,26 @@ def test_filter_by_outcome_and_rows(toy: Path, tmp_path: Path, capsys) -> None:
     before = (out / "zarr.json").read_bytes()
     assert "already exists" in refused(capsys, "dataset", "filter", toy, "--out", out)
     assert "one of the input" in refused(capsys, "dataset", "filter", toy, "--out", toy, "--overwrite")
+    assert "one of the input" in refused(capsys, "dataset", "filter", toy, "--out", toy / "rollouts" / "x")
     assert (out / "zarr.json").read_bytes() == before and not (tmp_path / "x").exists()
     assert affcli(capsys, "dataset", "filter", toy, "--out", out, "--overwrite")[0] == 0
     assert DatasetStore.open(out).committed == 24 and sorted(p.name for p in tmp_path.iterdir()) == ["f.zarr"]
+
+
+def test_an_interrupted_write_leaves_nothing(toy: Path, tmp_path: Path, capsys, monkeypatch) -> None:
+    out = tmp_path / "f.zarr"
+    assert affcli(capsys, "dataset", "filter", toy, "--outcome", "fell", "--out", out)[0] == 0
+    before = {p: p.read_bytes() for p in out.rglob("*") if p.is_file()}
+
+    def interrupted(self, stats=None):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(DatasetStore, "finalize", interrupted)  # Ctrl-C after every row is copied
+    assert affcli(capsys, "dataset", "filter", toy, "--out", out, "--overwrite")[0] == 130
+    assert affcli(capsys, "dataset", "filter", toy, "--out", tmp_path / "new.zarr")[0] == 130
+    # the old output is intact, the new one was never created, no temporary store is left
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f.zarr"]
+    assert {p: p.read_bytes() for p in out.rglob("*") if p.is_file()} == before
 
 
 def test_merge_refuses_duplicates_and_mismatches(toy: Path, tmp_path: Path, capsys) -> None:

@@ -94,8 +94,10 @@ def write_derived(out: str | os.PathLike[str], manifest: dict[str, Any], arrays:
     recordings of an agent it does not have (joints/<a>, ...), which are zero padding for its rows."""
     out = Path(out)
     for part in parts:
-        if out.absolute() == Path(part.store.path).absolute() or (out.exists() and out.samefile(part.store.path)):
-            raise InputError(f"--out {out} is one of the input stores; the inputs are never modified, choose another --out")
+        source = Path(part.store.path).resolve()
+        if out.resolve().is_relative_to(source):  # resolve(): a link to an input counts as the input
+            raise InputError(f"--out {out} is (inside) one of the input stores; the inputs are never modified, "
+                             "choose another --out")
         missing = [n for n in arrays if n not in part.store.specs and n.split("/")[0] not in ACTION_ARRAYS
                    and n not in part.values]
         if missing:

@@ -1,5 +1,8 @@
 """The shape of a store's manifest (what readers rely on) and the self-description of its arrays.
 
+The manifest's own version, ``schema_version``, is data/schema.py's; a store made from other stores
+records where its rows came from in ``derivation`` (data/derive.py, docs/datasets.md).
+
 Self-description (for tools that open the store with plain zarr). Only rows ``[0, committed)`` of
 any array hold data, ``committed`` being the root attribute ``affcli.committed`` (the group
 ``rollouts`` says so in its ``description`` attribute). Every array has zarr v3 ``dimension_names``,
