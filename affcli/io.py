@@ -123,6 +123,15 @@ def _first_line(err: BaseException) -> str:
 
 
 def _read_csv(path: Path) -> Observation:
+    header, data = read_csv_table(path)
+    ti = header.index("t")
+    return data[:, ti], np.delete(data, ti, axis=1)
+
+
+def read_csv_table(path: Path) -> tuple[list[str], np.ndarray]:
+    """(header, (n, columns) float64 rows) of a numeric CSV with a `t` column (not yet checked for
+    NaN or order: a trajectory reader does that)."""
+    path = _input_file(path)
     lines = [ln for ln in path.read_text().splitlines() if ln.strip()]
     if not lines:
         raise InputError(f"{path}: empty CSV file")
@@ -137,12 +146,12 @@ def _read_csv(path: Path) -> Observation:
         data = np.array([[float(v) for v in row] for row in rows], np.float64).reshape(-1, len(header))
     except ValueError as err:
         raise InputError(f"{path}: not a table of numbers ({err})") from None
-    ti = header.index("t")
-    return data[:, ti], np.delete(data, ti, axis=1)
+    return header, data
 
 
-def read_image(path: Path) -> np.ndarray:
-    """Depth image in metres, (H, W)."""
+def read_image(path: Path, png_scale: float = 0.001) -> np.ndarray:
+    """Depth image in metres, (H, W). png_scale: metres per unit of a 16-bit PNG (0.001: millimetres;
+    a camera's own depth unit otherwise). 0 stays 0 (a camera's "no reading")."""
     path = _input_file(path)
     suffix = path.suffix.lower()
     if suffix == ".npy":
@@ -155,7 +164,7 @@ def read_image(path: Path) -> np.ndarray:
             raise InputError(f"{path}: not a readable PNG")
         if raw.dtype != np.uint16 or raw.ndim != 2:
             raise InputError(f"{path}: expected a single-channel 16-bit depth PNG (millimetres), got {raw.dtype} {raw.shape}")
-        depth = raw.astype(np.float64) / 1000.0
+        depth = raw.astype(np.float64) / (1.0 / png_scale)  # divided: the default is exactly raw / 1000 as before
     else:
         raise InputError(f"{path}: unknown image format {suffix!r} (use a 16-bit .png in mm or .npy in m)")
     if depth.ndim != 2:

@@ -8,7 +8,9 @@
 
 Given trajectories are a full (T, d) array on uniform time or a (t (n,), y (n, d)) pair; the object is
 an (H, W) depth image in metres of the model's size (another size is refused, not resized: the model
-learnt metric depth at one resolution and resampling edges would invent depths).
+learnt metric depth at one resolution and interpolating across edges would invent depths). A camera's
+image of another size is brought to it by the depth-safe method of data/depth_image.py (crop, then a
+nearest or min-pool resize): `given_from_files(..., object_method=DepthMethod(...))`.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ import numpy as np
 import torch
 
 from affcli import checkpoint
+from affcli.data.depth_image import DepthMethod, prepare
 from affcli.errors import InputError
 from affcli.model.std_map import IDENTITY, StdMap
 from affcli.io import MAX_T, as_observation, atomic_write_text, check_finite, output_dir, write_image_png, write_npy
@@ -137,7 +140,8 @@ class Predictor:
                 img = np.asarray(value, np.float32)
                 if img.shape != tuple(self.channels.image_size):
                     raise InputError(f"object image has shape {img.shape}, the model expects {tuple(self.channels.image_size)} "
-                                     "(render it at the dataset's image_size; images are not resized)")
+                                     "(render it at the dataset's image_size, or bring a camera image to it with "
+                                     "--object-crop/--object-resize: docs/datasets-import.md)")
                 check_finite("object image", img)
                 out[name] = img
             else:
@@ -262,12 +266,21 @@ def load(path: str | Path | None = None, root: Path = Path("checkpoints")) -> Pr
     return Predictor(checkpoint.load(Path(path) if path is not None else checkpoint.newest_run(root)))
 
 
-def given_from_files(p: Predictor, object_path: Path | None, effect_path: Path | None, agent_paths: dict[str, Path]) -> dict:
-    """Read the CLI's input files into a `given` dict (each checked against the model's channels)."""
+def given_from_files(p: Predictor, object_path: Path | None, effect_path: Path | None, agent_paths: dict[str, Path],
+                     object_method: DepthMethod | None = None) -> dict:
+    """Read the CLI's input files into a `given` dict (each checked against the model's channels).
+    object_method: the object file is a camera's depth image, brought to the model's size by it
+    (data/depth_image.py); None: it already is the model's input, taken as it is."""
     from affcli.io import read_image, read_trajectory
 
     given: dict = {}
-    if object_path is not None:
+    if object_path is not None and object_method is not None:
+        image = read_image(object_path, object_method.scale)  # (h0, w0) m, 0 = no reading
+        try:
+            given["object"] = prepare(image, tuple(p.channels.image_size), object_method)
+        except InputError as err:
+            raise InputError(f"{object_path}: {err}") from None
+    elif object_path is not None:
         given["object"] = read_image(object_path)
     if effect_path is not None:
         given["effect"] = read_trajectory(effect_path, p.channels.effect_dim)
