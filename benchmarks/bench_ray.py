@@ -5,6 +5,12 @@ that is already up (what a cluster user pays). Asserts that every store is bit-i
 local pool's (and to bench_collect's reference digest where it has one). Prints one JSON object.
 
     python benchmarks/bench_ray.py --scenario grasp -k 4 --repeats 3
+
+With --train DATASET it measures the report's training runs instead: `--seeds` runs of `--steps`
+steps one after another with the automatic thread count (the local engine) vs at once as Ray tasks
+of one thread each (--engine ray), wall time of each and their ratio.
+
+    python benchmarks/bench_ray.py --train datasets/insert.zarr --seeds 2 --steps 500
 """
 
 from __future__ import annotations
@@ -30,13 +36,35 @@ def timed_collect(scenario: str, k: int, seed: int, out: Path, engine: str, work
     return time.perf_counter() - t0, store_digest(store)
 
 
+def train_runs_seconds(dataset: Path, seeds: int, steps: int) -> dict:
+    from affcli.report.pipeline import train_runs
+    from affcli.report.plan import ReportPlan
+
+    times = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for engine in ("local", "ray"):
+            plan = ReportPlan(Path(dataset).stem, seeds=seeds, baselines=(), dataset=Path(dataset), steps=steps,
+                              runs=Path(tmp) / engine, out=Path(tmp) / "out", engine=engine).validate()
+            t0 = time.perf_counter()
+            train_runs(plan)
+            times[engine] = time.perf_counter() - t0
+    return {"dataset": str(dataset), "seeds": seeds, "steps": steps, "seconds": times,
+            "ratio_ray_vs_local": times["ray"] / times["local"]}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default="grasp")
     ap.add_argument("-k", "--rollouts-per-object", type=int, default=4)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--train", type=Path, help="measure the report's training runs on this dataset instead")
+    ap.add_argument("--seeds", type=int, default=2)
+    ap.add_argument("--steps", type=int, default=500)
     args = ap.parse_args()
+    if args.train:
+        print(json.dumps(train_runs_seconds(args.train, args.seeds, args.steps), indent=1))
+        return
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     import ray
 

@@ -136,3 +136,32 @@ def test_without_ray_or_its_cluster_one_message_and_nothing_written(tmp_path):
         assert res.returncode == 2 and lines[-1].startswith("affcli: error: ") and message in lines[-1], res.stderr
         assert "Traceback" not in res.stderr
         assert not out.exists()
+    res = run_cli("report", "insert", "--address", "auto", "--runs", str(tmp_path / "runs"), "--out", str(tmp_path / "rep"))
+    assert res.returncode == 2 and res.stderr.strip().splitlines() == ["affcli: error: --address names a Ray cluster: it needs --engine ray"]
+    assert not (tmp_path / "runs").exists() and not (tmp_path / "rep").exists()
+
+
+def test_report_trains_seeds_and_baselines_as_ray_tasks(small_insert, tmp_path):
+    """The report's runs on Ray are the runs the local engine trains, weight for weight (one thread
+    each), and a report run again finds them finished instead of training them again."""
+    from safetensors.numpy import load_file
+
+    from affcli.report.pipeline import train_runs
+    from affcli.report.plan import ReportPlan
+    from test_model import TINY
+
+    cfg = tmp_path / "tiny.toml"
+    cfg.write_text(TINY)
+
+    def plan(engine: str, runs: str) -> ReportPlan:
+        return ReportPlan("insert", seeds=2, baselines=("knn",), dataset=small_insert, config=cfg, steps=30,
+                          runs=tmp_path / runs, out=tmp_path / "out", threads=1, engine=engine).validate()
+
+    on_ray, base = train_runs(plan("ray", "ray"))
+    local, _ = train_runs(plan("local", "local"))
+    assert [p.parent.name for p in on_ray] == ["blended-s0", "blended-s1"] and set(base) == {"knn"}
+    for a, b in zip(on_ray, local):
+        wa, wb = load_file(a / "model.safetensors"), load_file(b / "model.safetensors")
+        assert wa.keys() == wb.keys() and all(np.array_equal(wa[k], wb[k]) for k in wa)
+    again, _ = train_runs(plan("ray", "ray"))  # finished runs are found, not trained again
+    assert again == on_ray

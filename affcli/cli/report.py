@@ -28,7 +28,9 @@ def report(
     draws: int = typer.Option(5, "--draws", min=1, help="Evaluation draws per run."),
     seed: int = typer.Option(0, "--seed", min=0, max=2**32 - 1, help="Seed of the collection when the dataset is missing (training seeds are 0..seeds-1)."),
     rollouts_per_object: Optional[int] = typer.Option(None, "--rollouts-per-object", min=1, help="Collection size when the dataset is missing (small runs)."),
-    threads: int = typer.Option(0, "--threads", min=0, help="torch threads per run (0 = one per free core, re-measured every 5 s)."),
+    threads: int = typer.Option(0, "--threads", min=0, help="torch threads per run (0 = one per free core, re-measured every 5 s; with --engine ray: 1)."),
+    engine: str = typer.Option("local", "--engine", help="local: one run after another here; ray: the collection and the seeds and baselines at once, as Ray tasks of one CPU each (pip install 'affcli[ray]')."),
+    address: Optional[str] = typer.Option(None, "--address", help="--engine ray: auto (an existing cluster) or HOST:PORT [default: RAY_ADDRESS, the cluster started here by `ray start`, else a local one for this run]."),
 ) -> None:
     from affcli.errors import ConfigError
     from affcli.report import BASELINES, ReportPlan, build_report
@@ -41,6 +43,7 @@ def report(
     chosen = BASELINES if baselines == "all" else () if baselines == "none" else tuple(b.strip() for b in baselines.split(",") if b.strip())
     plan = ReportPlan(scenario, seeds=seed_list, baselines=chosen, out=out, runs=runs, dataset=dataset, config=config,
                       steps=steps, transfer_steps=transfer_steps, init_steps=init_steps, baseline_steps=baseline_steps,
-                      transfer=not no_transfer, draws=draws, seed=seed, rollouts_per_object=rollouts_per_object, threads=threads)
+                      transfer=not no_transfer, draws=draws, seed=seed, rollouts_per_object=rollouts_per_object, threads=threads,
+                      engine=engine, address=address)
     path = build_report(plan)
     print(f"report {path}")

@@ -25,20 +25,21 @@ from affcli.report.context import ReportContext
 from affcli.report.markdown import baseline_md, claims_md, paper_table_md
 from affcli.report.plan import CONCAT as CONCAT_BASELINES
 from affcli.report.plan import ReportPlan, command_line
-from affcli.report.runs import aggregate, cached_eval, ensure_dataset, ensure_run, say
+from affcli.report.runs import RunJob, aggregate, cached_eval, engine_session, ensure_dataset, ensure_runs, say
 
 
 def train_runs(plan: ReportPlan) -> tuple[list[Path], dict[str, Path]]:
     """Final checkpoints of our model (one per seed) and of each baseline (seed 0)."""
-    ours = [ensure_run(plan, f"blended-s{k}", seed=k) for k in plan.seeds]
-    base = {}
+    jobs = [RunJob(f"blended-s{k}", seed=k) for k in plan.seeds]
     for name in plan.baselines:
         if name == KNN:
-            base[name] = ensure_run(plan, KNN, kind=KNN)
+            jobs.append(RunJob(KNN, kind=KNN))
         else:
             b = next(c for c in CONCAT_BASELINES if c.name == name)
-            base[name] = ensure_run(plan, name, kind=CONCAT, baseline=b, steps=plan.baseline_steps)
-    return ours, base
+            jobs.append(RunJob(name, kind=CONCAT, baseline=b, steps=plan.baseline_steps))
+    ckpts = ensure_runs(plan, jobs)
+    ours = ckpts[:len(plan.seeds)]
+    return ours, dict(zip(plan.baselines, ckpts[len(plan.seeds):]))
 
 
 def compare_baselines(plan: ReportPlan, ours_ckpts: list[Path], base_ckpts: dict[str, Path], channels: list[str], T: int) -> dict:
@@ -98,8 +99,9 @@ def build_report(plan: ReportPlan) -> Path:
     from affcli.data.tuples import load_rollouts
 
     scenario = scenarios.get(plan.scenario)
-    dataset = ensure_dataset(plan)
-    ours_ckpts, base_ckpts = train_runs(plan)
+    with engine_session(plan):  # --engine ray: one cluster for the collection and the training runs
+        dataset = ensure_dataset(plan)
+        ours_ckpts, base_ckpts = train_runs(plan)
     say("evaluating")
     ours_res = [cached_eval(plan, c) for c in ours_ckpts]
     meta = ours_res[0]

@@ -34,8 +34,13 @@ class ReportPlan:
     seed: int = 0  # seed of the collection (when the dataset is missing)
     rollouts_per_object: int | None = None  # collection size override (tiny runs in tests)
     threads: int = 0  # torch threads per run (0 = one per free core, re-measured every 5 s; affcli/threads.py)
+    engine: str = "local"  # "ray": the collection and the training runs as Ray tasks (affcli/ray_cluster.py)
+    address: str | None = None  # the Ray cluster (None: found or started locally; "auto"; "HOST:PORT")
 
     def validate(self) -> ReportPlan:
+        from affcli.ray_cluster import check_engine
+
+        check_engine(self.engine, self.address)
         if self.scenario not in SCENARIOS:
             raise InputError(f"unknown scenario {self.scenario!r}; choose from {list(SCENARIOS)}")
         if isinstance(self.seeds, int):

@@ -4,8 +4,10 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import sys
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -54,7 +56,8 @@ def ensure_dataset(plan: ReportPlan) -> Path:
     if store_complete(plan.dataset):
         return plan.dataset
     say(f"collecting {plan.dataset}")
-    collect(CollectConfig(plan.scenario, plan.dataset, plan.seed, rollouts_per_object=plan.rollouts_per_object), progress=False)
+    collect(CollectConfig(plan.scenario, plan.dataset, plan.seed, rollouts_per_object=plan.rollouts_per_object,
+                          engine=plan.engine, address=plan.address), progress=False)
     return plan.dataset
 
 
@@ -73,6 +76,50 @@ def ensure_run(plan: ReportPlan, name: str, kind: str = BLENDED, seed: int = 0,
     train(TrainRun(plan.dataset, out, mcfg, tcfg, resume=True, kind=kind,
                    baseline=baseline or BaselineConfig(), objects=objects, threads=plan.threads or None), progress=False)
     return checkpoint.resolve(out)  # its best checkpoint, when it has one
+
+
+@dataclass(frozen=True)
+class RunJob:
+    """One training run of the report: ensure_run's arguments after the plan."""
+    name: str
+    kind: str = BLENDED
+    seed: int = 0
+    baseline: BaselineConfig | None = None
+    steps: int | None = None
+
+
+def ensure_runs(plan: ReportPlan, jobs: list[RunJob]) -> list[Path]:
+    """ensure_run for every job, in order here, or at once as Ray tasks (--engine ray) of one CPU and
+    one torch thread each (unless --threads says otherwise). Every run has its own folder and resumes
+    on its own, so a run a stopped report left unfinished continues on either engine."""
+    if plan.engine != "ray":
+        return [_ensure_job(plan, job) for job in jobs]
+    from affcli.ray_cluster import cluster_cpus, connect, ordered_map
+
+    # a Ray worker's folder is not this one: every path it gets is absolute
+    remote_plan = replace(plan, dataset=plan.dataset.resolve(), runs=plan.runs.resolve(), out=plan.out.resolve(),
+                          config=plan.config.resolve() if plan.config else None, threads=plan.threads or 1)
+    todo = [job for job in jobs if finished(plan.runs / job.name) is None]
+    for job in todo:
+        say(f"training {plan.runs / job.name} (a Ray task)")
+    with connect(plan.address) as ray:
+        done = dict(zip((j.name for j in todo),
+                        ordered_map(ray, _ensure_job, ((remote_plan, j) for j in todo), in_flight=cluster_cpus(ray))))
+    return [done[job.name] if job.name in done else _ensure_job(plan, job) for job in jobs]
+
+
+def engine_session(plan: ReportPlan):
+    """A context holding the report's Ray connection (--engine ray), so that the collection and the
+    training runs share one cluster; nothing for the local engine."""
+    if plan.engine != "ray":
+        return contextlib.nullcontext()
+    from affcli.ray_cluster import connect
+
+    return connect(plan.address)
+
+
+def _ensure_job(plan: ReportPlan, job: RunJob) -> Path:
+    return ensure_run(plan, job.name, kind=job.kind, seed=job.seed, baseline=job.baseline, steps=job.steps)
 
 
 def cached_eval(plan: ReportPlan, ckpt: Path, obs: int = EVAL_OBS) -> dict:
