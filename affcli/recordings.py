@@ -202,7 +202,7 @@ def episode_folders(root: Path) -> list[Path]:
 def read_episode(folder: Path, sc: RecordedScenario) -> Episode:
     """One episode; InputError "episode NAME: problem" on anything wrong."""
     try:
-        codes = _read_meta(folder / "meta.json", sc)
+        codes = _read_meta(folder, sc)
         agent = sc.agent_names[codes["agent"]]
         others = [f"{a}.csv" for a in sc.agents if a != agent and (folder / f"{a}.csv").exists()]
         if others:
@@ -212,10 +212,10 @@ def read_episode(folder: Path, sc: RecordedScenario) -> Episode:
             "effect": _read_columns(_required(folder, "effect.csv"), sc.effect["columns"]),
             agent: _read_columns(_required(folder, f"{agent}.csv"), sc.agents[agent]["joints"]),
         }
-        effect, joints = _resample(tables, sc.T).values()
+        resampled = _resample(tables, sc.T)
     except InputError as err:  # the io readers name the whole path; the episode's name says the folder
         raise InputError(f"episode {folder.name}: " + str(err).replace(f"{folder}{os.sep}", "")) from None
-    return Episode(folder.name, codes, depth, effect, joints)
+    return Episode(folder.name, codes, depth, resampled["effect"], resampled[agent])
 
 
 def _required(folder: Path, name: str) -> Path:
@@ -225,8 +225,9 @@ def _required(folder: Path, name: str) -> Path:
     return path
 
 
-def _read_meta(path: Path, sc: RecordedScenario) -> dict[str, int]:
-    path = _required(path.parent, path.name)
+def _read_meta(folder: Path, sc: RecordedScenario) -> dict[str, int]:
+    """The codes of an episode's meta.json names."""
+    path = _required(folder, "meta.json")
     if path.stat().st_size > MAX_META_BYTES:
         raise InputError(f"meta.json is over {MAX_META_BYTES // 1024} KiB; it holds four names")
     try:
@@ -349,12 +350,13 @@ def rows(sc: RecordedScenario, episodes: list[Episode]) -> dict[str, np.ndarray]
 
 def import_recordings(root: str | Path, scenario_file: str | Path, out: str | Path, overwrite: bool = False):
     """Import the recordings folder `root` as a new complete store at `out` (module doc); returns it."""
-    from affcli.data.store import DatasetStore
+    from affcli.data.store import DatasetStore, check_output
 
     root, scenario_file, out = Path(root), Path(scenario_file), Path(out)
     sc = load_scenario(scenario_file)
-    if root.is_dir() and out.absolute().is_relative_to(root.absolute()):
+    if root.is_dir() and out.resolve().is_relative_to(root.resolve()):
         raise InputError(f"--out {out} lies inside the recordings folder {root}; it would be read as an episode next time")
+    check_output(out, overwrite)  # an existing --out without --overwrite is refused before the episodes are read
     episodes = read_episodes(root, sc)
     manifest, arrays = layout(sc, root, scenario_file, episodes)
     data = rows(sc, episodes)

@@ -144,6 +144,9 @@ def test_import_round_trips_and_the_store_is_a_valid_dataset(lab, tmp_path, caps
     rc, err = affcli("dataset", "import", lab["recs"], "-s", lab["scenario"], "--out", out, capsys=capsys)
     assert rc == 2 and len(err) == 1 and "already exists" in err[0]
     assert affcli("dataset", "import", lab["recs"], "-s", lab["scenario"], "-o", out, "--overwrite", capsys=capsys)[0] == 0
+    # a store inside the recordings would be read as an episode by the next import
+    rc, err = affcli("dataset", "import", lab["recs"], "-s", lab["scenario"], "-o", lab["recs"] / "x.zarr", capsys=capsys)
+    assert rc == 2 and len(err) == 1 and "inside the recordings folder" in err[0] and not (lab["recs"] / "x.zarr").exists()
 
 
 def test_episodes_of_other_lengths_and_rates_are_resampled_on_their_t(lab, tmp_path, capsys):
@@ -276,6 +279,18 @@ def test_a_camera_image_is_cropped_around_the_object_and_its_holes_filled():
     # center: the largest centred square of a 4:3 image
     wide = np.tile(np.arange(8.0) + 1, (6, 1))  # (6, 8)
     np.testing.assert_array_equal(prepare(wide, (3, 3), DepthMethod()), wide[:, 1:7][[1, 3, 5]][:, [1, 3, 5]])
+
+
+def test_query_camera_options_are_checked_before_anything_is_loaded(tmp_path, capsys):
+    assert DepthMethod.from_options(None, None, None, None, None) is None  # no option: --object as before
+    assert DepthMethod.from_options("object", "96x96", "minpool", None, 0.0001) == DepthMethod("object", (96, 96), "minpool", 0.01, 0.0001)
+    assert DepthMethod.from_options("1,2,33,34", None, None, None, None).crop == (1, 2, 33, 34)
+    for flags, message in ((["--object-crop", "1,2"], "--object-crop expects"), (["--object-window", "9by9"], "--object-window expects"),
+                           (["--object-window", "9x9"], "needs crop = object"), (["--object-resize", "bilinear"], "nearest, minpool"),
+                           (["--depth-scale", "0"], "scale must be")):
+        rc, err = affcli("query", "-c", tmp_path / "no-such-run", "--object", tmp_path / "cam.png", *flags, "--want", "effect",
+                         capsys=capsys)
+        assert rc == 2 and len(err) == 1 and message in err[0], (flags, err)
 
 
 # -- a real collection imported, trained on and queried with a camera image -------------------------------
