@@ -12,7 +12,9 @@ import pytest
 from affcli.cli.app import run
 from affcli.data.sources import DataSource, source_tuples
 from affcli.data.store import ArraySpec, DatasetStore
+from affcli.data.rows import parse_rows, rows_text
 from affcli.data.tuples import load_rollouts
+from affcli.errors import InputError
 
 T, H, W = 6, 8, 8
 OBJECTS = [("box", "train"), ("ball", "train"), ("cyl", "test")]
@@ -102,6 +104,15 @@ def test_filter_then_merge_is_the_original(toy: Path, tmp_path: Path, capsys) ->
     assert info["derivation"]["operation"] == "merge" and info["schema_version"] == 2
     assert "derived   merge of" in affcli(capsys, "dataset", "info", merged)[1]
     assert affcli(capsys, "dataset", "validate", merged)[0] == 0
+
+
+def test_row_lists_read_back() -> None:
+    rows = np.array([0, 1, 2, 5, 7, 8, 3])
+    assert rows_text(rows) == "0:3,5,7:9,3" and (parse_rows(rows_text(rows), 10) == rows).all()
+    assert parse_rows("8:", 10).tolist() == [8, 9]
+    for bad in ("", "1,,2", "a", "3:2", "9:11"):
+        with pytest.raises(InputError):
+            parse_rows(bad, 10)
 
 
 def test_filter_by_outcome_and_rows(toy: Path, tmp_path: Path, capsys) -> None:

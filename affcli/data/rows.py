@@ -13,6 +13,8 @@ def parse_rows(text: str, n: int, what: str = "--rollouts") -> np.ndarray:
     """(k,) int64 row indices named by `text`, in the order given, each in range(n); InputError otherwise."""
     out: list[int] = []
     for part in (p.strip() for p in str(text).split(",")):
+        if not part:
+            raise InputError(f"{what} {text!r}: an empty entry; give rows like 0:40,45")
         start, sep, stop = part.partition(":")
         try:
             lo = int(start) if start.strip() else 0
