@@ -40,7 +40,8 @@ CONTAINER_KEYS = ("format", "format_version", "saved", "optim_structure")
 
 RECORD_KEYS = {"schema_version", "model_kind", "model", "train", "channels", "norm", "scenario", "dataset",
                "sources", "eval_sets", "objects", "outcomes", "step", "parent", "baseline", "knn_size", "rng",
-               "ambiguity", "demo", "replay_ratio", "val_score", "calibration", "feasibility"}
+               "ambiguity", "demo", "replay_ratio", "val_score", "calibration", "feasibility", "world_size",
+               "rank_rngs"}
 
 # train settings added after runs were first recorded, at the value that reproduces such a run (a
 # record without them was trained without validation, final-point observations, or images of
@@ -76,6 +77,11 @@ class RunRecord:
     # agent -> the forward model's error quantile beyond which an effect is one it cannot cause
     # (evaluation/evaluator.py:feasibility_thresholds); empty for an older run
     feasibility: dict[str, float] = field(default_factory=dict)
+    # data-parallel runs (affcli/distributed.py): the processes that train it (each draws its share
+    # of a batch from its own generator, so a resumed run needs as many) and the generator states of
+    # ranks 1.. at `step` (rank 0's is `rng`)
+    world_size: int = 1
+    rank_rngs: list[dict] | None = None
 
     # -- views ---------------------------------------------------------------------------------------
     @property
@@ -106,7 +112,9 @@ class RunRecord:
         }
         if self.baseline is not None:
             out["baseline"] = to_json(self.baseline)
-        for key in ("knn_size", "rng", "replay_ratio", "val_score"):
+        if self.world_size > 1:  # a single-process record keeps the keys it has always had
+            out["world_size"] = self.world_size
+        for key in ("knn_size", "rng", "replay_ratio", "val_score", "rank_rngs"):
             if getattr(self, key) is not None:
                 out[key] = getattr(self, key)
         if self.ambiguity:
@@ -137,6 +145,9 @@ class RunRecord:
             step = obj.get("step", 0)
             if not isinstance(step, int) or isinstance(step, bool) or step < 0:
                 raise ValueError(f"step must be a non-negative integer, got {step!r}")
+            world_size = obj.get("world_size", 1)
+            if not isinstance(world_size, int) or isinstance(world_size, bool) or world_size < 1:
+                raise ValueError(f"world_size must be a positive integer, got {world_size!r}")
             eval_sets = obj["eval_sets"]
             if not isinstance(eval_sets, dict):
                 raise ValueError("eval_sets must be an object")
@@ -163,6 +174,8 @@ class RunRecord:
                 val_score=None if obj.get("val_score") is None else float(obj["val_score"]),
                 calibration={str(k): {str(kk): float(vv) for kk, vv in v.items()} for k, v in obj.get("calibration", {}).items()},
                 feasibility={str(k): float(v) for k, v in obj.get("feasibility", {}).items()},
+                world_size=world_size,
+                rank_rngs=None if obj.get("rank_rngs") is None else [dict(r) for r in obj["rank_rngs"]],
             )
         except InputError:
             raise

@@ -15,6 +15,10 @@ a collection started later does not slow the run down. The thread count changes 
 floating-point sums, so the same seed gives the same model only at the same thread counts: on an
 idle machine the automatic count stays at the usable cores; every evaluation line of
 metrics.jsonl says the count in use ("threads"); `--threads N` (or OMP_NUM_THREADS) pins it.
+
+Several processes of one run on one machine (the ranks of a data-parallel run, affcli/distributed.py)
+split the free cores: `group` names their pids, their CPU time does not count as load from
+elsewhere, and each takes its share (the first ones one more). A pinned count is per process.
 """
 
 from __future__ import annotations
@@ -59,16 +63,30 @@ def _busy_ticks(cpus: set[int]) -> int | None:
     return total
 
 
+def _run_seconds(group: tuple[int, ...]) -> float:
+    """CPU seconds used so far by this process and the other processes of its run (`group`)."""
+    total = time.process_time()
+    for pid in group:
+        if pid != os.getpid():
+            try:  # /proc/PID/stat: utime and stime, the 14th and 15th fields, after the ")" of the name
+                fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+                total += (int(fields[11]) + int(fields[12])) / CLOCK_TICK
+            except (OSError, ValueError, IndexError):
+                pass  # a process that has exited uses no CPU
+    return total
+
+
 class LoadMeter:
     """Cores' worth of CPU time used by other processes since the last reading (None where
-    /proc/stat cannot be read): busy ticks of this process's cores minus its own CPU time."""
+    /proc/stat cannot be read): busy ticks of this process's cores minus the CPU time of its run
+    (this process and `group`)."""
 
-    def __init__(self) -> None:
-        self.cpus = _cpus()
+    def __init__(self, group: tuple[int, ...] = ()) -> None:
+        self.cpus, self.group = _cpus(), tuple(group)
         self._last = self._snapshot()
 
     def _snapshot(self) -> tuple[int | None, float, float]:
-        return _busy_ticks(self.cpus), time.process_time(), time.monotonic()
+        return _busy_ticks(self.cpus), _run_seconds(self.group), time.monotonic()
 
     def busy_elsewhere(self) -> float | None:
         (b0, own0, t0), (b1, own1, t1) = self._last, self._snapshot()
@@ -78,9 +96,9 @@ class LoadMeter:
         return max(0.0, ((b1 - b0) / CLOCK_TICK - (own1 - own0)) / (t1 - t0))
 
 
-def busy_elsewhere(window_s: float = WINDOW_S) -> float | None:
-    """Cores' worth of CPU time that other processes use during the next `window_s` seconds."""
-    meter = LoadMeter()
+def busy_elsewhere(window_s: float = WINDOW_S, group: tuple[int, ...] = ()) -> float | None:
+    """Cores' worth of CPU time that other processes (not of `group`) use during the next `window_s` seconds."""
+    meter = LoadMeter(group)
     time.sleep(window_s)
     return meter.busy_elsewhere()
 
@@ -94,16 +112,21 @@ def _pinned(requested: int) -> int | None:
     return int(env) if env.isdigit() and int(env) > 0 else None
 
 
-def free_cores(busy: float | None) -> int:
-    """Usable cores minus those other processes keep busy, at least 1 (all of them when unknown)."""
+def free_cores(busy: float | None, group: tuple[int, ...] = ()) -> int:
+    """Usable cores minus those other processes keep busy (all of them when unknown), and of those
+    this process's share among the run's processes `group` (the first ones one more); at least 1."""
     cores = usable_cores()
-    return cores if busy is None else max(1, min(cores, round(cores - busy)))
+    free = cores if busy is None else max(1, min(cores, round(cores - busy)))
+    n = max(1, len(group))
+    index = group.index(os.getpid()) if os.getpid() in group else 0
+    return max(1, free // n + (index < free % n))
 
 
-def choose(requested: int = 0) -> int:
-    """The thread count for a run: the pinned count (_pinned), else the free cores measured now."""
+def choose(requested: int = 0, group: tuple[int, ...] = ()) -> int:
+    """The thread count for a run: the pinned count (_pinned), else this process's share of the
+    free cores measured now."""
     pinned = _pinned(requested)
-    return pinned if pinned is not None else free_cores(busy_elsewhere())
+    return pinned if pinned is not None else free_cores(busy_elsewhere(group=group), group)
 
 
 class Governor:
@@ -112,16 +135,16 @@ class Governor:
     run that collapsed would take minutes to reach a fixed step count; reading /proc/stat costs
     microseconds). A pinned count (--threads N, OMP_NUM_THREADS) is never changed."""
 
-    def __init__(self, requested: int, current: int, every_s: float = 5.0) -> None:
-        self.auto = _pinned(requested) is None
-        self.meter = LoadMeter() if self.auto else None
+    def __init__(self, requested: int, current: int, every_s: float = 5.0, group: tuple[int, ...] = ()) -> None:
+        self.auto, self.group = _pinned(requested) is None, tuple(group)
+        self.meter = LoadMeter(self.group) if self.auto else None
         self.current, self.every_s = current, every_s
         self._read_at = time.monotonic()
 
     def update(self) -> int:
         if self.auto and time.monotonic() - self._read_at >= self.every_s:
             self._read_at = time.monotonic()
-            n = free_cores(self.meter.busy_elsewhere())
+            n = free_cores(self.meter.busy_elsewhere(), self.group)
             if n != self.current:
                 import torch
 
@@ -130,10 +153,10 @@ class Governor:
         return self.current
 
 
-def apply(requested: int = 0) -> int:
-    """Set torch's intra-op threads to choose(requested); returns the count."""
+def apply(requested: int = 0, group: tuple[int, ...] = ()) -> int:
+    """Set torch's intra-op threads to choose(requested, group); returns the count."""
     import torch
 
-    n = choose(requested)
+    n = choose(requested, group)
     torch.set_num_threads(n)
     return n

@@ -4,7 +4,9 @@ evaluation, metrics (metrics.jsonl), latent dumps (latents/) and atomic checkpoi
 One training loop (`fit`) serves a new run, a resumed run and `affcli transfer`: a run is fully
 described by its record (affcli/run_record.py: configs, channels, normalisation, data sources with
 their mixing weights), so resuming rebuilds the same sampler and continues the same random stream
-bit for bit.
+bit for bit. A data-parallel run (affcli/distributed.py) is the same loop in every rank: each rank
+draws its share of the batch, the gradients are averaged in one all-reduce, and rank 0 alone
+evaluates and writes.
 """
 
 from __future__ import annotations
@@ -16,13 +18,14 @@ import signal
 import sys
 import threading
 import time
+from contextlib import ExitStack
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from affcli import checkpoint, threads
+from affcli import checkpoint, distributed, threads
 from affcli.data.normalize import Normalizer
 from affcli.data.sampler import Sampler
 from affcli.data.sources import DataSource, source_tuples
@@ -70,13 +73,21 @@ class Session:
     device: torch.device
     step: int = 0
     threads: int = 0  # torch CPU threads the run uses (affcli/threads.py)
+    world: distributed.World | None = None  # the ranks of a data-parallel run; None: one process
+
+    @property
+    def main(self) -> bool:
+        """The process that evaluates and writes: the only one, or rank 0."""
+        return self.world is None or self.world.main
 
 
 def build_session(record: RunRecord, ckpt: checkpoint.Checkpoint | None = None,
-                  init_weights: checkpoint.Checkpoint | None = None) -> Session:
+                  init_weights: checkpoint.Checkpoint | None = None, world: distributed.World | None = None) -> Session:
     tcfg = record.train
     device = pick_device(tcfg)
-    n_threads = threads.apply(tcfg.threads) if device.type == "cpu" else torch.get_num_threads()
+    if device.type == "cuda" and world is not None:
+        device = torch.device("cuda", torch.cuda.current_device())  # the local rank's (distributed.joined)
+    n_threads = threads.apply(tcfg.threads, _group(world)) if device.type == "cpu" else torch.get_num_threads()
     cache: dict = {}
     sources = [(source_tuples(s, cache), s.weight) for s in record.sources]
     sampler = Sampler(sources, record.channels, record.norm)
@@ -92,15 +103,22 @@ def build_session(record: RunRecord, ckpt: checkpoint.Checkpoint | None = None,
     # fused: one kernel for every parameter's update instead of a loop of small ops per parameter
     # (an Adam step was 14 % of a batched step and most of a batch-1 step; docs/performance.md)
     optimizer = torch.optim.Adam(model.parameters(), lr=tcfg.lr, fused=True) if record.trainable else None
-    rng = np.random.default_rng(tcfg.seed)
+    rng = np.random.default_rng(distributed.rank_seed(tcfg.seed, world))
     step = 0
     if ckpt is not None:
-        if ckpt.optim is None or ckpt.record.rng is None:
+        states = [ckpt.record.rng, *(ckpt.record.rank_rngs or [])]  # by rank
+        rank = 0 if world is None else world.rank
+        if ckpt.optim is None or len(states) <= rank or states[rank] is None:
             raise InputError(f"checkpoint {ckpt.path} has no optimizer or RNG state: cannot resume from it")
         optimizer.load_state_dict(ckpt.optim)
-        rng.bit_generator.state = ckpt.record.rng
+        rng.bit_generator.state = states[rank]
         step = ckpt.step
-    return Session(record, model, optimizer, sampler, evaluator, rng, device, step, n_threads)
+    return Session(record, model, optimizer, sampler, evaluator, rng, device, step, n_threads, world)
+
+
+def _group(world: distributed.World | None) -> tuple[int, ...]:
+    """The run's processes on this machine, which split its free cores (affcli/threads.py)."""
+    return () if world is None else world.local_pids
 
 
 def new_record(dataset: Path, mcfg: ModelConfig, tcfg: TrainConfig, kind: str = BLENDED,
@@ -149,41 +167,50 @@ def new_record(dataset: Path, mcfg: ModelConfig, tcfg: TrainConfig, kind: str = 
 
 # -- the loop ------------------------------------------------------------------------------------------
 def train_step(s: Session) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
-    """One optimiser step on a fresh training batch (the loop's and the training benchmark's)."""
+    """One optimiser step on a fresh training batch (the loop's and the training benchmark's). In a
+    data-parallel run: on this rank's share of the batch, with the gradients averaged over the ranks;
+    the loss and its terms returned are those of the whole batch."""
     tcfg = s.record.train
-    batch = s.sampler.draw(s.rng, tcfg.batch_size, tcfg.max_obs, tcfg.n_targets, tcfg.keep_prob,
+    size = distributed.share(tcfg.batch_size, s.world)
+    batch = s.sampler.draw(s.rng, size, tcfg.max_obs, tcfg.n_targets, tcfg.keep_prob,
                            full=s.model.full_trajectories, final_obs_prob=tcfg.final_obs_prob,
                            image_of_object=tcfg.image_of_object, image_targets=tcfg.image_targets,
                            share_images=tcfg.share_images).to(s.device)
     loss, per = s.model.loss(batch)
     s.optimizer.zero_grad(set_to_none=True)
     loss.backward()
+    if s.world is not None:
+        terms = distributed.average_gradients(s.world, list(s.model.parameters()), size / tcfg.batch_size,
+                                              [loss, *per.values()])  # (1 + n_channels,)
+        loss, per = terms[0], dict(zip(per, terms[1:]))
     s.optimizer.step()
     s.step += 1
     return loss, per
 
 
-def fit(s: Session, run_dir: Path, progress: bool = True) -> Path:
-    """Train from s.step to train.steps; returns the final checkpoint folder."""
+def fit(s: Session, run_dir: Path, progress: bool = True) -> Path | None:
+    """Train from s.step to train.steps; returns the final checkpoint folder (None on the ranks but
+    0 of a data-parallel run: rank 0 alone evaluates and writes metrics, latents and checkpoints)."""
     tcfg = s.record.train
-    _trim_logs(run_dir, s.step)
-    metrics = open(run_dir / "metrics.jsonl", "a")
+    if s.main:
+        _trim_logs(run_dir, s.step)
+    metrics = open(run_dir / "metrics.jsonl", "a") if s.main else None
     last = None
-    best = _best_score(run_dir)
+    best = _best_score(run_dir) if s.main else float("inf")
     t0 = time.perf_counter()
     saved_at = time.monotonic()
-    governor = threads.Governor(tcfg.threads, s.threads) if s.device.type == "cpu" else None  # (CPU threads only)
-    with _progress(progress, s.step, tcfg.steps) as bar, _DeferredInterrupt() as interrupt:
+    governor = threads.Governor(tcfg.threads, s.threads, group=_group(s.world)) if s.device.type == "cpu" else None
+    with _progress(progress and s.main, s.step, tcfg.steps) as bar, _DeferredInterrupt() as interrupt:
         task = bar.add_task("train", total=tcfg.steps, completed=s.step, loss="-", info="")
         s.model.train()
-        if s.step == 0 and tcfg.latents_every and s.model.has_latent:
+        if s.step == 0 and tcfg.latents_every and s.model.has_latent and s.main:
             _save_latents(s, run_dir)  # the initial latents: where the PCA figure's trajectories start
         while s.step < tcfg.steps:
             loss, per = train_step(s)
             if governor is not None:
                 s.threads = governor.update()  # another process may have taken (or left) cores
             done = s.step == tcfg.steps
-            if s.step % tcfg.eval_every == 0 or done:
+            if s.main and (s.step % tcfg.eval_every == 0 or done):
                 s.model.eval()
                 rms = s.evaluator.errors(s.model, s.device)
                 rec = {"step": s.step, "loss": loss.item(), "nll": {k: float(v) for k, v in per.items()},
@@ -197,21 +224,24 @@ def fit(s: Session, run_dir: Path, progress: bool = True) -> Path:
                 metrics.write(json.dumps(rec) + "\n")
                 metrics.flush()
                 bar.update(task, info=_summary(rms))
-            if tcfg.latents_every and s.model.has_latent and (s.step % tcfg.latents_every == 0 or done):
+            if s.main and tcfg.latents_every and s.model.has_latent and (s.step % tcfg.latents_every == 0 or done):
                 _save_latents(s, run_dir)
             # a checkpoint every checkpoint_every steps, at the end, after checkpoint_seconds of wall
             # clock since the last one, and on Ctrl-C (after the step in flight, so that it is whole).
             # The flag is read once: a Ctrl-C between two reads would stop without the checkpoint.
-            stop = interrupt.hit
-            if (s.step % tcfg.checkpoint_every == 0 or done or stop
-                    or time.monotonic() - saved_at >= tcfg.checkpoint_seconds):
+            # The ranks of a data-parallel run agree on both (the signal or the clock may reach one first).
+            stop, due = distributed.any_rank(s.world, interrupt.hit, time.monotonic() - saved_at >= tcfg.checkpoint_seconds)
+            if s.step % tcfg.checkpoint_every == 0 or done or stop or due:
                 last = save_session(s, run_dir)
                 saved_at = time.monotonic()
             bar.update(task, completed=s.step, loss=f"{loss.item():.3f}")
             if stop:
-                metrics.close()
-                print(f"affcli: saved {last} (step {s.step})", file=sys.stderr)
+                if s.main:
+                    metrics.close()
+                    print(f"affcli: saved {last} (step {s.step})", file=sys.stderr)
                 raise KeyboardInterrupt
+    if not s.main:
+        return None
     metrics.close()
     return last if last is not None else checkpoint.resolve(run_dir, newest=True)
 
@@ -245,10 +275,15 @@ def index_only(s: Session, run_dir: Path) -> Path:
     return save_session(s, run_dir)
 
 
-def save_session(s: Session, run_dir: Path, val_score: float | None = None) -> Path:
-    """A checkpoint of the session; with val_score, the run's `best` one (no optimizer state)."""
+def save_session(s: Session, run_dir: Path, val_score: float | None = None) -> Path | None:
+    """A checkpoint of the session; with val_score, the run's `best` one (no optimizer state, rank 0
+    alone). A data-parallel run's periodic checkpoint is written by rank 0 with every rank's
+    generator state, which each rank sends here (the other ranks return None)."""
+    states = [s.rng.bit_generator.state] if val_score is not None else distributed.gather(s.world, s.rng.bit_generator.state)
+    if not s.main:
+        return None
     s.model.eval()
-    record = s.record.copy(step=s.step, rng=s.rng.bit_generator.state, val_score=val_score,
+    record = s.record.copy(step=s.step, rng=states[0], rank_rngs=states[1:] or None, val_score=val_score,
                            ambiguity=ambiguity_thresholds(s.model, s.evaluator, s.device),
                            calibration={c: m.to_json() for c, m in fit_maps(s.model, s.evaluator, s.device).items()},
                            feasibility=feasibility_thresholds(s.model, s.evaluator, s.device))
@@ -353,30 +388,65 @@ def make_run_dir(out: Path, clear: bool) -> None:
     output_dir(out)
 
 
-def train(run: TrainRun, progress: bool = True, steps_override: int | None = None) -> Path:
-    """Train (or resume) a run; returns the final checkpoint folder."""
+@dataclass
+class _Start:
+    """What a run does, decided by rank 0 (or the one process) and sent to every rank."""
+
+    record: RunRecord | None  # the run to train (None: nothing left to do)
+    ckpt: Path | None = None  # the checkpoint it resumes from
+    clear: bool = False  # an old run's entries must be deleted first (--overwrite)
+    done: Path | None = None  # already at its last step: this checkpoint
+
+
+def train(run: TrainRun, progress: bool = True, steps_override: int | None = None) -> Path | None:
+    """Train (or resume) a run; returns the final checkpoint folder. Run by every rank of a
+    data-parallel run (torchrun or --ddp: affcli/distributed.py): the others return None."""
     out = Path(run.out) if run.out is not None else default_run_dir(run.dataset)
-    # a fresh run checks its dataset before make_run_dir may clear an old run (--overwrite)
     tcfg = run.train if run.threads is None else replace(run.train, threads=run.threads)
     fresh = lambda: new_record(run.dataset, run.model, tcfg, run.kind, run.baseline, run.objects)  # noqa: E731
-    record = None if run.resume else fresh()
-    with writer_lock(out, "the run (with --resume)"):
-        ckpt, clear = check_run_dir(out, run.resume, run.overwrite)
+    with distributed.joined() as world, ExitStack() as held:
+        size = 1 if world is None else world.size
+        resumed: list[checkpoint.Checkpoint] = []  # rank 0's checkpoint, read once
+
+        def start() -> _Start:
+            """Rank 0: check every input, take the run folder's writer lock (held until training
+            ends) and decide whether to start, resume or stop."""
+            if size > 1 and run.kind == KNN:
+                raise InputError("--model knn builds an index and trains nothing: run it in one process (no --ddp, no torchrun)")
+            # a fresh run checks its dataset before make_run_dir may clear an old run (--overwrite)
+            record = None if run.resume else fresh()
+            held.enter_context(writer_lock(out, "the run (with --resume)"))
+            ckpt, clear = check_run_dir(out, run.resume, run.overwrite)
+            if ckpt is None:
+                return _Start((record or fresh()).copy(world_size=size), clear=clear)
+            record = ckpt.record
+            if not record.same_dataset(run.dataset):
+                raise InputError(f"--resume: {out} was trained on {record.dataset.path}, not {run.dataset}; "
+                                 "give that dataset, or train a new run with another --out")
+            if record.world_size != size:  # each rank continues its own random stream: as many are needed
+                n = record.world_size
+                how = f"with --ddp {n} (or torchrun --nproc-per-node {n})" if n > 1 else "without --ddp or torchrun"
+                raise InputError(f"--resume: {out} was trained by {n} process(es), this command runs {size}; resume it {how}")
+            if steps_override is not None:
+                record = record.copy(train=replace(record.train, steps=steps_override).validate())
+            if run.threads is not None:
+                record = record.copy(train=replace(record.train, threads=run.threads))
+            if record.train.steps <= ckpt.step:
+                print(f"affcli: {out} is already at step {ckpt.step} of {record.train.steps}", file=sys.stderr)
+                return _Start(None, done=ckpt.path)
+            resumed.append(ckpt)
+            return _Start(record, ckpt.path)
+
+        plan = distributed.from_main(world, start)
+        if plan.record is None:
+            return plan.done if world is None or world.main else None
+        ckpt = None
+        if plan.ckpt is not None:
+            ckpt = resumed[0] if resumed else checkpoint.load(plan.ckpt, with_optim=True)
+        s = build_session(plan.record, ckpt, world=world)
         if ckpt is None:
-            s = build_session(record or fresh())
-            make_run_dir(out, clear)
+            if s.main:
+                make_run_dir(out, plan.clear)
             if s.optimizer is None:  # the nearest-neighbour index: built, evaluated once, saved
                 return index_only(s, out)
-            return fit(s, out, progress)
-        record = ckpt.record
-        if not record.same_dataset(run.dataset):
-            raise InputError(f"--resume: {out} was trained on {record.dataset.path}, not {run.dataset}; "
-                             "give that dataset, or train a new run with another --out")
-        if steps_override is not None:
-            record = record.copy(train=replace(record.train, steps=steps_override).validate())
-        if run.threads is not None:
-            record = record.copy(train=replace(record.train, threads=run.threads))
-        if record.train.steps <= ckpt.step:
-            print(f"affcli: {out} is already at step {ckpt.step} of {record.train.steps}", file=sys.stderr)
-            return ckpt.path
-        return fit(build_session(record, ckpt), out, progress)
+        return fit(s, out, progress)

@@ -34,6 +34,7 @@ LAYERS = [
     {"execution"},
     {"report"},
     {"cli"},
+    {"__main__"},
 ]
 RANK = {unit: k for k, layer in enumerate(LAYERS) for unit in layer}
 

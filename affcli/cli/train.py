@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 from typing import Optional
 
@@ -27,7 +28,18 @@ def train(
     time: bool = typer.Option(True, "--time/--no-time", help="baseline-concat: append the step's time features to its input."),
     threads: Optional[int] = typer.Option(None, "--threads", min=0, help="torch CPU threads (0 = one per free core, re-measured every 5 s; the default). Also on --resume."),
     objects: Optional[list[str]] = typer.Option(None, "--objects", help="Train on these objects only (names or families, e.g. roll's cylinder); repeatable."),
+    ddp: int = typer.Option(1, "--ddp", min=1, help="Data-parallel training in N processes on this machine (gloo on CPU, nccl on GPUs), as `torchrun --nproc-per-node N -m affcli train …` does; --batch-size is the batch of all N together; a resumed run needs the same N."),
 ) -> None:
+    from affcli import distributed
+    from affcli.errors import InputError
+
+    ranks = distributed.requested_size()  # > 1: this process is a rank (torchrun, or started by --ddp)
+    if ddp > 1 and ranks == 1:  # the user's command: start the ranks, each of which runs this command line
+        if sys.argv[1:2] != ["train"]:
+            raise InputError("--ddp runs the command line again in each process: give it to the `affcli train` command")
+        raise SystemExit(distributed.launch(ddp, [sys.executable, "-m", "affcli", *sys.argv[1:]]))  # the ranks have printed all there is to say
+    if ddp > 1 and ranks != ddp:
+        raise InputError(f"--ddp {ddp} but WORLD_SIZE is {ranks} (torchrun starts the processes: leave out --ddp)")
     from affcli.cli.console import echo_checkpoint
     from affcli.model.baseline import BaselineConfig
     from affcli.model.config import load_config_file
@@ -46,4 +58,5 @@ def train(
                    threads)
     path = run_train(run, progress=not quiet,
                      steps_override=steps if resume else None)
-    echo_checkpoint(path)
+    if path is not None:  # rank 0 (or the one process) says where the run is
+        echo_checkpoint(path)
