@@ -15,8 +15,9 @@ collected rollout is resampled onto normalised time.
 
 All or nothing: every episode is read and checked, and its depth image prepared, before the store is
 created; the first problem is one InputError naming the episode, and no store is made. The rows then
-go into a new store through DatasetStore (its --overwrite rules), which computes the statistics at
-finalize; a failure while writing removes the store it was making.
+go into a new store as the derived stores do (data/derive.py:write_whole): written under a temporary
+name beside --out, statistics computed at finalize, then renamed into place, so a failure while
+writing leaves --out as it was (with --overwrite, the old store is kept).
 """
 
 from __future__ import annotations
@@ -24,7 +25,6 @@ from __future__ import annotations
 import json
 import os
 import re
-import shutil
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,7 +36,6 @@ from affcli.data.depth_image import DepthMethod, check_window, prepare
 from affcli.data.tuples import ROW_KEYS
 from affcli.errors import ConfigError, InputError
 from affcli.io import read_csv_table, read_image
-from affcli.lock import writer_lock
 from affcli.sim.scenarios import SCENARIOS
 from affcli.sim.scenarios.common import ACTION_CHANNELS, COMMON, SPLITS, Fail, List, Num, Str, Table, Tables, check_table, optional
 
@@ -350,7 +349,8 @@ def rows(sc: RecordedScenario, episodes: list[Episode]) -> dict[str, np.ndarray]
 
 def import_recordings(root: str | Path, scenario_file: str | Path, out: str | Path, overwrite: bool = False):
     """Import the recordings folder `root` as a new complete store at `out` (module doc); returns it."""
-    from affcli.data.store import DatasetStore, check_output
+    from affcli.data.derive import write_whole
+    from affcli.data.store import check_output
 
     root, scenario_file, out = Path(root), Path(scenario_file), Path(out)
     sc = load_scenario(scenario_file)
@@ -360,13 +360,6 @@ def import_recordings(root: str | Path, scenario_file: str | Path, out: str | Pa
     episodes = read_episodes(root, sc)
     manifest, arrays = layout(sc, root, scenario_file, episodes)
     data = rows(sc, episodes)
-    with writer_lock(out, "the import"):
-        store = DatasetStore.create(out, manifest, arrays, len(episodes), overwrite=overwrite)
-        try:
-            for start in range(0, len(episodes), APPEND_ROWS):
-                store.append({k: v[start:start + APPEND_ROWS] for k, v in data.items()})
-            store.finalize()  # the normalisation statistics, as a collection computes them
-        except BaseException:
-            shutil.rmtree(out, ignore_errors=True)  # the store this call created, half-written
-            raise
-    return DatasetStore.open(out)
+    blocks = ({k: v[start:start + APPEND_ROWS] for k, v in data.items()} for start in range(0, len(episodes), APPEND_ROWS))
+    # written under a temporary name and renamed into place: with --overwrite a failure keeps the old store
+    return write_whole(out, manifest, arrays, len(episodes), blocks, "the import", overwrite)

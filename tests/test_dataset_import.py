@@ -11,18 +11,12 @@ import numpy as np
 import pytest
 
 from affcli.cli import app as root
-from affcli.cli.dataset import app as dataset_app
-from affcli.cli.dataset_import import import_recordings
 from affcli.data.depth_image import DepthMethod, cells, centres, prepare, resize
 from affcli.data.store import ArraySpec, DatasetStore
 from affcli.errors import InputError
 from affcli.io import write_image_png
 
 from conftest import TINY_MODEL, run_cli
-
-# the line affcli/cli/dataset.py gets; until then the test registers it itself
-if "import" not in {c.name for c in dataset_app.registered_commands}:
-    dataset_app.command("import")(import_recordings)
 
 T, H, W, N = 12, 16, 16, 6
 AGENTS = {"arm": ["j0", "j1", "gripper_closure"], "hand": ["a", "b"]}

@@ -47,7 +47,7 @@ app.command("imitate", help=imitate_cmd.HELP)(imitate_cmd.imitate)
 app.command("execute", help=execute_cmd.HELP)(execute_cmd.execute)
 app.command("eval", help=eval_cmd.HELP)(eval_cmd.eval_)
 app.command("report", help=report_cmd.HELP)(report_cmd.report)
-app.add_typer(dataset_cmd.app, name="dataset", help="Inspect, validate and plot a dataset store.")
+app.add_typer(dataset_cmd.app, name="dataset", help="Inspect, validate, plot, merge, filter, split, migrate and import dataset stores.")
 
 
 def _click_exceptions():

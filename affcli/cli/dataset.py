@@ -14,6 +14,8 @@ from typing import Any
 
 import typer
 
+from affcli.cli.dataset_import import import_recordings
+
 app = typer.Typer(no_args_is_help=True)
 
 DatasetArg = typer.Argument(..., help="Dataset store, e.g. datasets/grasp.zarr.", show_default=False)
@@ -177,6 +179,9 @@ def migrate(
         typer.echo(f"{store.path}: already at schema version {SCHEMA_VERSION}; nothing to do")
     else:
         typer.echo(f"{store.path}: schema version {version} -> {SCHEMA_VERSION}")
+
+
+app.command("import")(import_recordings)  # `affcli dataset import DIR`: its own module, affcli/cli/dataset_import.py
 
 
 def _print_info(summary: dict[str, Any]) -> None:

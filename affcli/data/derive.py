@@ -18,6 +18,7 @@ import hashlib
 import json
 import os
 import shutil
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -105,18 +106,30 @@ def write_derived(out: str | os.PathLike[str], manifest: dict[str, Any], arrays:
     n_rows = sum(len(p.rows) for p in parts)
     if n_rows == 0:
         raise InputError("no rollouts selected; refusing to write an empty store")
-    check_output(out, overwrite)  # before any work: an existing --out without --overwrite is refused
     manifest = dict(manifest, derivation={"operation": operation, "options": options,
                                           "sources": [source_entry(p) for p in parts]})
-    with writer_lock(out, f"the dataset {operation}"):
+
+    def blocks() -> Iterator[dict[str, np.ndarray]]:
+        for part in parts:
+            for start in range(0, len(part.rows), COPY_ROWS):
+                block = np.arange(start, min(start + COPY_ROWS, len(part.rows)))
+                yield {name: _rows(part, name, spec, block) for name, spec in arrays.items()}
+
+    return write_whole(out, manifest, arrays, n_rows, blocks(), f"the dataset {operation}", overwrite)
+
+
+def write_whole(out: Path, manifest: dict[str, Any], arrays: dict[str, ArraySpec], n_rows: int,
+                blocks: Iterable[dict[str, np.ndarray]], what: str, overwrite: bool = False) -> DatasetStore:
+    """A new complete store at `out` from row blocks (module doc: all or nothing, under --out's
+    writer lock); shared by the derived stores and `affcli dataset import`. Returns it opened."""
+    check_output(out, overwrite)  # before any work: an existing --out without --overwrite is refused
+    with writer_lock(out, what):
         check_output(out, overwrite)  # again under the lock: another writer may have finished meanwhile
         tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}")
         try:
             store = DatasetStore.create(tmp, manifest, arrays, n_rows, overwrite=True)
-            for part in parts:
-                for start in range(0, len(part.rows), COPY_ROWS):
-                    block = np.arange(start, min(start + COPY_ROWS, len(part.rows)))
-                    store.append({name: _rows(part, name, spec, block) for name, spec in arrays.items()})
+            for block in blocks:
+                store.append(block)
             store.finalize()  # statistics of the new store's own rows
             _swap_into_place(tmp, out)
         except BaseException:
