@@ -117,7 +117,7 @@ def average_gradients(world: World, params: list, weight: float, logged: list):
     One flat message instead of DistributedDataParallel's hooks: the model is trained through its
     `loss` method rather than `forward`, a channel dropped from a whole batch leaves its encoder
     without a gradient on one rank only (a missing gradient counts as zeros here), and the model is
-    small enough (about 1 M parameters by default) that overlapping communication with the backward
+    small enough (1.35 M parameters by default on grasp) that overlapping communication with the backward
     pass saves little."""
     import torch
     import torch.distributed as dist
