@@ -17,6 +17,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
+import socket
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any
@@ -58,16 +59,32 @@ def connect(address: str | None) -> Iterator[Any]:
     # Ray's own log lines and its dashboard are of no use to a CLI run; its workers' stdout/stderr
     # stay in the cluster's log folder instead of interleaving with the progress bar
     os.environ.setdefault("RAY_DEDUP_LOGS", "0")
+    where = "an existing Ray cluster (--address auto)" if address == "auto" else f"the Ray cluster at {address}"
+    if address not in (None, "auto"):
+        _probe(address, where)
     try:
         ray.init(address=address, include_dashboard=False, log_to_driver=False,
                  logging_level=logging.WARNING, configure_logging=True)
     except (ConnectionError, ValueError, RuntimeError) as err:
-        where = "an existing Ray cluster (--address auto)" if address == "auto" else f"the Ray cluster at {address}"
         raise InputError(f"cannot connect to {where}: {str(err).splitlines()[0] if str(err) else type(err).__name__}") from None
     try:
         yield ray
     finally:
-        ray.shutdown()
+        with contextlib.suppress(Exception):  # as above: a cluster already gone must not mask the exit
+            ray.shutdown()
+
+
+def _probe(address: str, where: str, timeout_s: float = 5.0) -> None:
+    """Refuse an address nothing listens at within seconds: ray.init itself waits minutes for a
+    cluster's control store before it gives up."""
+    hostport = address.split("://", 1)[-1]
+    host, _, port = hostport.rpartition(":")
+    if not host or not port.isdigit():
+        raise InputError(f"--address must be auto or HOST:PORT, got {address!r}")
+    try:
+        socket.create_connection((host, int(port)), timeout=timeout_s).close()
+    except OSError as err:
+        raise InputError(f"cannot connect to {where}: {err.strerror or err}") from None
 
 
 def cluster_cpus(ray) -> int:
@@ -92,7 +109,10 @@ def ordered_map(ray, fn: Callable[..., Any], jobs: Iterable[tuple], in_flight: i
             yield result
     finally:
         for ref in pending:
-            ray.cancel(ref, force=True)
+            # best effort: after a Ctrl-C (which reaches a local cluster's processes too) the cluster
+            # may already be going down, and a failed cancel must not hide why the loop stopped
+            with contextlib.suppress(Exception):
+                ray.cancel(ref, force=True)
 
 
 def get(ray, ref) -> Any:

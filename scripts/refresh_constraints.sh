@@ -11,7 +11,7 @@ trap 'rm -rf "$tmp"' EXIT
 "$tmp/venv/bin/python" -m pip install -q --upgrade pip
 "$tmp/venv/bin/python" -m pip install -q "torch==2.13.0"
 "$tmp/venv/bin/python" -m pip install -q ".[test,ray]"
-"$tmp/venv/bin/python" -m pytest -q
+"$tmp/venv/bin/python" -m pytest -q -n 2 --dist loadfile
 {
   echo "# The tested set of dependency versions: scripts/setup.sh installs with -c constraints.txt."
   echo "# Refresh: bash scripts/refresh_constraints.sh (fresh venv at the newest versions pyproject.toml allows, full test suite, then freeze)."

@@ -10,7 +10,14 @@ REPO = Path(__file__).resolve().parents[1]
 # torch threads pinned for the whole suite and its subprocesses (affcli/threads.py honours the
 # variable): a test that trains twice and compares must not get two counts because something else
 # ran on the machine in between. One per core is torch's own default.
-os.environ.setdefault("OMP_NUM_THREADS", str(len(os.sched_getaffinity(0))))
+# Under pytest-xdist (the README's test command runs one worker per core) each worker gets one
+# thread: two workers of two threads each on two cores would oversubscribe them, which is where torch
+# slows down by an order of magnitude (docs/performance.md, "Sharing the cores").
+# A count the user set is kept; the marker tells our own default (inherited by the workers from the
+# controlling process) from it.
+if os.environ.get("OMP_NUM_THREADS") in (None, os.environ.get("_AFFCLI_TEST_THREADS")):
+    os.environ["OMP_NUM_THREADS"] = os.environ["_AFFCLI_TEST_THREADS"] = (
+        "1" if os.environ.get("PYTEST_XDIST_WORKER") else str(len(os.sched_getaffinity(0))))
 
 # The smallest model worth training in a test: seconds on one core.
 TINY_MODEL = """\
@@ -20,7 +27,12 @@ hidden = 32
 layers = 2
 conv_channels = [4, 8, 8]
 """
-DELETE = object()  # set_path sentinel: remove the key
+class _Delete:
+    def __repr__(self) -> str:  # a stable test id: pytest-xdist workers must collect the same names
+        return "DELETE"
+
+
+DELETE = _Delete()  # set_path sentinel: remove the key
 
 
 def set_path(obj, path: tuple, value):

@@ -17,7 +17,9 @@ import pytest
 from affcli.data.store import DatasetStore
 from conftest import REPO, run_cli
 
-pytestmark = pytest.mark.heavy  # each run starts a local Ray cluster (about 5 s)
+# each run starts a local Ray cluster (about 5 s); under pytest-xdist all of them run on one worker,
+# so that `--address auto` never finds another test's cluster
+pytestmark = [pytest.mark.heavy, pytest.mark.xdist_group("ray")]
 pytest.importorskip("ray")
 
 ARGS = ("collect", "insert", "-k", "6", "--seed", "5", "-q")  # 60 rollouts, a few seconds of physics
@@ -129,6 +131,8 @@ def test_without_ray_or_its_cluster_one_message_and_nothing_written(tmp_path):
         (("--engine", "spark"), {}, "--engine must be one of local, ray"),
         # no cluster runs here (the others stop theirs): "auto" finds none
         (("--engine", "ray", "--address", "auto"), {"RAY_ADDRESS": ""}, "cannot connect to an existing Ray cluster"),
+        (("--engine", "ray", "--address", "127.0.0.1:1"), {}, "cannot connect to the Ray cluster at 127.0.0.1:1"),
+        (("--engine", "ray", "--address", "nonsense"), {}, "--address must be auto or HOST:PORT"),
     ]
     for extra, env, message in cases:
         res = run_cli(*ARGS, "--out", str(out), *extra, env={**os.environ, **env})
