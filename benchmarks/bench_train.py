@@ -3,6 +3,7 @@ the same model (the way the original CNMP/DMBN code trains), timed in the same r
 each needs to reach the same held-out error. Optionally the top ops of a torch profile. Prints JSON.
 
     python benchmarks/bench_train.py --dataset datasets/insert.zarr --budget 120 --profile
+    python benchmarks/bench_train.py --dataset datasets/insert.zarr --budget 120 --lr 3e-3   # a larger step for the batch
 """
 
 from __future__ import annotations
@@ -71,8 +72,9 @@ def main() -> None:
     ap.add_argument("--profile", action="store_true")
     ap.add_argument("--image-targets", type=int, default=None, help="batched loop: [train] image_targets (default: the default)")
     ap.add_argument("--share-images", type=int, choices=(0, 1), default=None, help="batched loop: [train] share_images")
+    ap.add_argument("--lr", type=float, default=None, help="batched loop: [train] lr (the batch-1 reference keeps the default)")
     a = ap.parse_args()
-    opts = {k: v for k, v in (("image_targets", a.image_targets),
+    opts = {k: v for k, v in (("image_targets", a.image_targets), ("lr", a.lr),
                               ("share_images", None if a.share_images is None else bool(a.share_images))) if v is not None}
 
     res: dict = {"dataset": str(a.dataset), "torch_threads": torch.get_num_threads(), "batched_options": opts}
