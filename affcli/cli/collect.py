@@ -23,8 +23,8 @@ def collect(
     demos: bool = typer.Option(False, "--demos", help="move: record experimenter pushes (no robot) as imitation demonstrations."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing store."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
-    engine: str = typer.Option("local", "--engine", help="local: worker processes here; ray: Ray tasks on a cluster (pip install 'affcli[ray]')."),
-    address: Optional[str] = typer.Option(None, "--address", help="--engine ray: auto (an existing cluster) or HOST:PORT [default: RAY_ADDRESS, the cluster started here by `ray start`, else a local one started for this run]."),
+    engine: str = typer.Option("local", "--engine", help="local: worker processes here; ray: Ray tasks on a cluster (pip install 'affcli\\[ray]')."),
+    address: Optional[str] = typer.Option(None, "--address", help="--engine ray: auto (an existing cluster) or HOST:PORT (default: RAY_ADDRESS, the cluster started here by `ray start`, else a local one started for this run)."),
 ) -> None:
     from affcli.collect import CollectConfig, collect as run_collect
     from affcli.cli.console import stdout_console

@@ -59,7 +59,7 @@ def validate(dataset: Path = DatasetArg) -> None:
 @app.command()
 def show(
     dataset: Path = DatasetArg,
-    rollout: int | None = typer.Option(None, "--rollout", "-r", help="Index of the rollout to plot [default: 0]."),
+    rollout: int | None = typer.Option(None, "--rollout", "-r", help="Index of the rollout to plot \\[default: 0]."),
     rollouts: str | None = typer.Option(
         None, "--rollouts", help="Many rollouts at once, e.g. 0:40 or 0:10,20:30: a contact sheet and an effect overlay."
     ),
@@ -67,7 +67,7 @@ def show(
         None, "--per-outcome", min=1, help="Many rollouts at once: the first N rollouts of each outcome."
     ),
     out: Path | None = typer.Option(
-        None, "--out", "-o", help="PNG to write, or a folder for it [default: <dataset name>-rollout<I>.png, "
+        None, "--out", "-o", help="PNG to write, or a folder for it \\[default: <dataset name>-rollout<I>.png, "
         "or <dataset name>-rollouts.png and ...-rollouts-effects.png for many]."
     ),
 ) -> None:

@@ -17,7 +17,7 @@ def import_recordings(
                                   "effect.csv and AGENT.csv (docs/datasets-import.md).", show_default=False),
     scenario_file: Path = typer.Option(..., "--scenario-file", "-s", help="The lab scenario TOML: agents and their joint "
                                        "columns, objects with splits, actions, outcomes, effect columns, T, image_size, "
-                                       "the [depth] method.", show_default=False),
+                                       "the \\[depth] method.", show_default=False),
     out: Path = typer.Option(..., "--out", "-o", help="The new dataset store, e.g. datasets/lab.zarr.", show_default=False),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing affcli store at --out."),
 ) -> None:

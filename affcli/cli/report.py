@@ -29,8 +29,8 @@ def report(
     seed: int = typer.Option(0, "--seed", min=0, max=2**32 - 1, help="Seed of the collection when the dataset is missing (training seeds are 0..seeds-1)."),
     rollouts_per_object: Optional[int] = typer.Option(None, "--rollouts-per-object", min=1, help="Collection size when the dataset is missing (small runs)."),
     threads: int = typer.Option(0, "--threads", min=0, help="torch threads per run (0 = one per free core, re-measured every 5 s; with --engine ray: 1)."),
-    engine: str = typer.Option("local", "--engine", help="local: one run after another here; ray: the collection and the seeds and baselines at once, as Ray tasks of one CPU each (pip install 'affcli[ray]')."),
-    address: Optional[str] = typer.Option(None, "--address", help="--engine ray: auto (an existing cluster) or HOST:PORT [default: RAY_ADDRESS, the cluster started here by `ray start`, else a local one for this run]."),
+    engine: str = typer.Option("local", "--engine", help="local: one run after another here; ray: the collection and the seeds and baselines at once, as Ray tasks of one CPU each (pip install 'affcli\\[ray]')."),
+    address: Optional[str] = typer.Option(None, "--address", help="--engine ray: auto (an existing cluster) or HOST:PORT (default: RAY_ADDRESS, the cluster started here by `ray start`, else a local one for this run)."),
 ) -> None:
     from affcli.errors import ConfigError
     from affcli.report import BASELINES, ReportPlan, build_report
