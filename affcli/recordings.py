@@ -101,6 +101,9 @@ SCHEMA = {
         "params": optional(_Free("whatever describes the object (sizes, family, ...)")),
     }), (1, None), unique_by="name"),
     "depth": _Depth("how a recorded depth image becomes the model's input (docs/datasets-import.md)"),
+    # recorded in the manifest as it is, so a store says which camera its images came from; nothing
+    # is re-projected with it (docs/datasets-import.md, the depth method's limits)
+    "camera": optional(_Free("the recording camera: model, intrinsics (fx, fy, cx, cy), width, height, pose, ...")),
 }
 
 
@@ -284,13 +287,26 @@ def _resample(tables: dict[str, tuple[np.ndarray, np.ndarray]], T: int) -> dict[
             for name, (t, v) in tables.items()}
 
 
-def read_episodes(root: Path, sc: RecordedScenario) -> list[Episode]:
-    """Every episode of the folder, checked (the first problem is raised, naming its episode)."""
-    return [read_episode(folder, sc) for folder in episode_folders(root)]
+def read_episodes(root: Path, sc: RecordedScenario, skip_bad: bool = False) -> tuple[list[Episode], list[dict[str, str]]]:
+    """(episodes, skipped) of the folder, every one checked. The first problem is raised, naming its
+    episode; with skip_bad a bad episode is left out instead and listed ({"episode", "problem"})."""
+    episodes, skipped = [], []
+    for folder in episode_folders(root):
+        try:
+            episodes.append(read_episode(folder, sc))
+        except InputError as err:
+            if not skip_bad:
+                raise
+            skipped.append({"episode": folder.name, "problem": str(err).removeprefix(f"episode {folder.name}: ")})
+    if not episodes:
+        raise InputError(f"recordings folder {root}: every episode is bad ({len(skipped)} skipped; "
+                         f"the first: {skipped[0]['episode']}: {skipped[0]['problem']})")
+    return episodes, skipped
 
 
 # -- the store -----------------------------------------------------------------------------------------
-def layout(sc: RecordedScenario, root: Path, scenario_file: Path, episodes: list[Episode]):
+def layout(sc: RecordedScenario, root: Path, scenario_file: Path, episodes: list[Episode],
+           skipped: list[dict[str, str]] = ()):
     """(manifest, array specs) of the imported store: collect.layout's schema for recorded rows."""
     from affcli.data.store import ArraySpec
 
@@ -316,12 +332,14 @@ def layout(sc: RecordedScenario, root: Path, scenario_file: Path, episodes: list
         "seed": None,  # recorded, not simulated: no seed and no pybullet behind the rows
         "pybullet_version": None,
         "tuple_by": list(sc.tuple_by),
+        **({"camera": sc.config["camera"]} if "camera" in sc.config else {}),
         # where the rows came from: row i is episodes[i] of the folder
         "derivation": {"operation": "import", "options": {"scenario_file": str(scenario_file.resolve()),
                                                            "depth": sc.depth.to_json()},
                        # rows as a derived store states its sources' (START:STOP): every episode, in name order
                        "sources": [{"path": str(root.resolve()), "kind": "recordings", "rows": f"0:{len(episodes)}",
-                                    "n": len(episodes), "episodes": [e.name for e in episodes]}]},
+                                    "n": len(episodes), "episodes": [e.name for e in episodes],
+                                    **({"skipped": list(skipped)} if skipped else {})}]},
     }
     arrays = {
         **{k: ArraySpec((), "int16") for k in ROW_KEYS},
@@ -347,8 +365,10 @@ def rows(sc: RecordedScenario, episodes: list[Episode]) -> dict[str, np.ndarray]
     return out
 
 
-def import_recordings(root: str | Path, scenario_file: str | Path, out: str | Path, overwrite: bool = False):
-    """Import the recordings folder `root` as a new complete store at `out` (module doc); returns it."""
+def import_recordings(root: str | Path, scenario_file: str | Path, out: str | Path, overwrite: bool = False,
+                      skip_bad: bool = False):
+    """Import the recordings folder `root` as a new complete store at `out` (module doc); returns
+    (the store, the episodes skipped as bad: [] unless skip_bad)."""
     from affcli.data.derive import write_whole
     from affcli.data.store import check_output
 
@@ -357,9 +377,9 @@ def import_recordings(root: str | Path, scenario_file: str | Path, out: str | Pa
     if root.is_dir() and out.resolve().is_relative_to(root.resolve()):
         raise InputError(f"--out {out} lies inside the recordings folder {root}; it would be read as an episode next time")
     check_output(out, overwrite)  # an existing --out without --overwrite is refused before the episodes are read
-    episodes = read_episodes(root, sc)
-    manifest, arrays = layout(sc, root, scenario_file, episodes)
+    episodes, skipped = read_episodes(root, sc, skip_bad)
+    manifest, arrays = layout(sc, root, scenario_file, episodes, skipped)
     data = rows(sc, episodes)
     blocks = ({k: v[start:start + APPEND_ROWS] for k, v in data.items()} for start in range(0, len(episodes), APPEND_ROWS))
     # written under a temporary name and renamed into place: with --overwrite a failure keeps the old store
-    return write_whole(out, manifest, arrays, len(episodes), blocks, "the import", overwrite)
+    return write_whole(out, manifest, arrays, len(episodes), blocks, "the import", overwrite), skipped

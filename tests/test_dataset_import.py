@@ -16,7 +16,7 @@ from affcli.data.store import ArraySpec, DatasetStore
 from affcli.errors import InputError
 from affcli.io import write_image_png
 
-from conftest import TINY_MODEL, run_cli
+from conftest import REPO, TINY_MODEL, run_cli
 
 T, H, W, N = 12, 16, 16, 6
 AGENTS = {"arm": ["j0", "j1", "gripper_closure"], "hand": ["a", "b"]}
@@ -318,3 +318,30 @@ def test_a_collected_store_round_trips_trains_and_answers_a_camera_query(small_i
     # the same image without the camera options is refused, as before
     proc = run_cli("query", "-c", str(tmp_path / "run"), "--object", str(tmp_path / "cam.png"), "--want", "effect", check_rc=2)
     assert "the model expects" in proc.stderr
+
+
+EXAMPLE = REPO / "examples" / "recordings" / "insert-lab"
+
+
+def test_the_shipped_example_imports_and_a_bad_episode_is_skipped_only_when_asked(tmp_path, capsys):
+    """examples/recordings/insert-lab (six episodes of a real insert collection written as a lab's
+    recordings, with its camera): imported whole; a broken episode refuses the folder, or with
+    --skip-bad is left out, named on stderr and in the manifest."""
+    out = tmp_path / "lab.zarr"
+    rc, err = affcli("dataset", "import", EXAMPLE / "episodes", "-s", EXAMPLE / "scenario.toml", "-o", out, capsys=capsys)
+    assert rc == 0, err
+    store = DatasetStore.open(out)
+    assert store.committed == 6 and store.manifest["camera"]["width"] == 64
+    assert {store.manifest["outcomes"][k] for k in store.read("outcome")} == {"inserted", "not_inserted"}
+
+    bad = tmp_path / "episodes"
+    shutil.copytree(EXAMPLE / "episodes", bad)
+    (bad / "episode_02" / "effect.csv").write_text("t,fx\n0,1\n1,2\n")
+    args = ("dataset", "import", bad, "-s", EXAMPLE / "scenario.toml", "-o", tmp_path / "bad.zarr")
+    rc, err = affcli(*args, capsys=capsys)
+    assert rc == 2 and len(err) == 1 and err[0].startswith("affcli: error: episode episode_02: effect.csv")
+    assert not (tmp_path / "bad.zarr").exists()
+    rc, err = affcli(*args, "--skip-bad", capsys=capsys)
+    assert rc == 0 and err == [next(e for e in err if e.startswith("affcli: skipped episode episode_02: effect.csv"))]
+    skipped = DatasetStore.open(tmp_path / "bad.zarr").manifest["derivation"]["sources"][0]
+    assert skipped["n"] == 5 and [s["episode"] for s in skipped["skipped"]] == ["episode_02"]

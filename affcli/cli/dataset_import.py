@@ -20,10 +20,14 @@ def import_recordings(
                                        "the \\[depth] method.", show_default=False),
     out: Path = typer.Option(..., "--out", "-o", help="The new dataset store, e.g. datasets/lab.zarr.", show_default=False),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing affcli store at --out."),
+    skip_bad: bool = typer.Option(False, "--skip-bad", help="Leave bad episodes out (each named on stderr and in the "
+                                  "manifest) instead of refusing the whole folder."),
 ) -> None:
     """Import real recordings as a dataset store (the schema of a collected one); every episode is checked
-    first, and any problem leaves nothing written."""
+    first, and any problem leaves nothing written (or, with --skip-bad, that episode out)."""
     from affcli.recordings import import_recordings as run_import
 
-    store = run_import(folder, scenario_file, out, overwrite=overwrite)
+    store, skipped = run_import(folder, scenario_file, out, overwrite=overwrite, skip_bad=skip_bad)
+    for bad in skipped:
+        typer.echo(f"affcli: skipped episode {bad['episode']}: {bad['problem']}", err=True)
     typer.echo(f"{store.path}: {store.committed} episodes imported (scenario {store.manifest['scenario']})")
