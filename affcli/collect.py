@@ -280,12 +280,23 @@ def _commit(store, name: str, results, progress: bool, start: int, total: int) -
 
     columns = (TextColumn(f"collect {name}"), BarColumn(), MofNCompleteColumn(),
                TextColumn("{task.fields[rate]} rollouts/s"), TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn())
-    buffer: list[dict] = []
+    buffer: list[dict] = []  # the rows of plan items first, first + 1, ... not yet committed
+    first = start
 
     def flush() -> None:
+        # Idempotent, so that a Ctrl-C anywhere in it loses and duplicates nothing: rows the store
+        # already counts as committed (an interrupted earlier flush got that far) are dropped, and
+        # rows it does not count are (re)written at their own positions.
+        nonlocal first
+        done = store.committed - first
+        if done > 0:
+            del buffer[:done]
+            first += done
         if buffer:
-            store.append({k: np.concatenate([r[k] for r in buffer]) for k in buffer[0]})
-            buffer.clear()
+            n = len(buffer)
+            store.append({k: np.concatenate([r[k] for r in buffer[:n]]) for k in buffer[0]})
+            del buffer[:n]
+            first += n
 
     with Progress(*columns, console=Console(stderr=True), disable=not progress, transient=False) as bar:
         task = bar.add_task("", total=total, completed=start, rate="-")

@@ -133,10 +133,11 @@ def test_crash_mid_append_then_resume_matches_uninterrupted(tmp_path: Path, monk
     garbage = {name: np.full_like(block, 9) for name, block in make_rows(8, 6).items()}
     for name in list(ARRAYS)[: len(ARRAYS) // 2]:
         store._array(name)[8:14] = garbage[name]
-    monkeypatch.setattr(DatasetStore, "_write_manifest", lambda self: (_ for _ in ()).throw(OSError("killed")))
+    monkeypatch.setattr(DatasetStore, "_write_manifest", lambda self, *a: (_ for _ in ()).throw(OSError("killed")))
     with pytest.raises(OSError):
         store.append(make_rows(8, 6))
     monkeypatch.undo()
+    assert store.committed == 8  # the object never runs ahead of the disk
 
     resumed = DatasetStore.open_or_resume(path, make_manifest(), ARRAYS, N)
     assert resumed.committed == 8
@@ -348,3 +349,32 @@ def test_info_outcome_counts(tmp_path: Path) -> None:
     assert got == expected and sum(got.values()) == N
     keys = [(r["agent"], r["object"], r["action"], r["outcome"]) for r in info["outcomes"]]
     assert keys == sorted(keys)
+
+
+def test_a_ctrl_c_right_after_a_commit_neither_duplicates_nor_loses_rows(tmp_path: Path, monkeypatch) -> None:
+    """collect's commit loop: a KeyboardInterrupt that lands after a batch's commit marker but before
+    the loop forgets the batch (the window a Ctrl-C right after a commit hits) must not append that
+    batch again when the loop flushes on its way out; the resumed store equals the uninterrupted one."""
+    from affcli.collect import COMMIT_EVERY, _commit
+
+    path = tmp_path / "c.zarr"
+    store = DatasetStore.open_or_resume(path, make_manifest(), ARRAYS, N)
+    real = DatasetStore.append
+
+    def append_then_interrupt(self, rows):
+        real(self, rows)
+        if self.committed == COMMIT_EVERY:  # the first batch is committed: Ctrl-C now
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(DatasetStore, "append", append_then_interrupt)
+    one_row = lambda i: make_rows(i, 1)  # noqa: E731
+    with pytest.raises(KeyboardInterrupt):
+        _commit(store, "test", (one_row(i) for i in range(N)), False, 0, N)
+    monkeypatch.undo()
+    resumed = DatasetStore.open_or_resume(path, make_manifest(), ARRAYS, N)
+    assert resumed.committed == COMMIT_EVERY
+    _commit(resumed, "test", (one_row(i) for i in range(resumed.committed, N)), False, resumed.committed, N)
+    resumed.finalize()
+    reference = build(tmp_path / "ref.zarr")
+    for name in ARRAYS:
+        np.testing.assert_array_equal(resumed.read(name), reference.read(name))

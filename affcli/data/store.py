@@ -342,8 +342,12 @@ class DatasetStore:
         for name, block in data.items():
             self._array(name)[start : start + n] = block
         # Only now the marker: until this single atomic write lands, the rows above do not exist.
-        self._manifest["committed"] = start + n
-        self._write_manifest()
+        # The in-memory count follows only once it has landed: a Ctrl-C between the two then leaves
+        # this object behind the disk, never ahead of it, and the caller's retry of the same rows
+        # rewrites them in place (affcli/collect.py:_commit) instead of skipping rows never committed.
+        manifest = {**self._manifest, "committed": start + n}
+        self._write_manifest(manifest)
+        self._manifest = manifest
 
     def finalize(self, stats: dict[str, Any] | None = None) -> None:
         """Mark the store complete and record the normalisation stats (default: ``compute_stats``)."""
@@ -536,9 +540,9 @@ class DatasetStore:
             self._arrays[name] = array.with_config({"write_empty_chunks": True})
         return self._arrays[name]
 
-    def _write_manifest(self) -> None:
+    def _write_manifest(self, manifest: dict[str, Any] | None = None) -> None:
         try:
-            self._group.attrs.put({MANIFEST_ATTR: self._manifest})
+            self._group.attrs.put({MANIFEST_ATTR: self._manifest if manifest is None else manifest})
         except OSError as err:
             raise StoreError(f"cannot write the manifest of {self.path}: {err}") from err
 
