@@ -196,7 +196,7 @@ def collect(cc: CollectConfig, progress: bool = True):
     """Collect (or resume) the dataset; returns the finalized DatasetStore."""
     from affcli.data.store import DatasetStore
 
-    from affcli.ray_cluster import check_engine
+    from affcli.ray_cluster import check_engine, session
 
     check_engine(cc.engine, cc.address)  # Ray missing or --address without it: refused before anything is written
     cfg = scenario_config(cc)
@@ -205,7 +205,7 @@ def collect(cc: CollectConfig, progress: bool = True):
     # demonstrations (move --demos) default to their own store, never over the robot rollouts
     out = Path(cc.out) if cc.out is not None else default_out(cc.scenario + ("-demos" if cfg.get("demos") else ""))
     # the engine is reached before the store is touched: an unreachable cluster leaves nothing behind
-    with writer_lock(out, "the collection"), _engine(cc) as ray:  # one writer per store (affcli/lock.py)
+    with writer_lock(out, "the collection"), session(cc.engine, cc.address) as ray:  # one writer per store (affcli/lock.py)
         store = DatasetStore.open_or_resume(out, manifest, arrays, len(items), overwrite=cc.overwrite)
         start = store.committed
         jobs = [(i, items[i], item_seed(cc.seed, i)) for i in range(start, len(items))]
@@ -229,18 +229,6 @@ def _preflight(name: str, cfg: dict) -> None:
         return
     with World() as world:
         mod.preflight(world, cfg, AgentFactory(world).load)
-
-
-@contextlib.contextmanager
-def _engine(cc: CollectConfig):
-    """The connected `ray` module for --engine ray (a cluster started here stops on exit), else None."""
-    if cc.engine != "ray":
-        yield None
-        return
-    from affcli.ray_cluster import connect
-
-    with connect(cc.address) as ray:
-        yield ray
 
 
 @contextlib.contextmanager
@@ -294,7 +282,7 @@ def _commit(store, name: str, results, progress: bool, start: int, total: int) -
             first += done
         if buffer:
             n = len(buffer)
-            store.append({k: np.concatenate([r[k] for r in buffer[:n]]) for k in buffer[0]})
+            store.append({k: np.concatenate([r[k] for r in buffer]) for k in buffer[0]})
             del buffer[:n]
             first += n
 

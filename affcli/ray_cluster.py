@@ -74,6 +74,17 @@ def connect(address: str | None) -> Iterator[Any]:
             ray.shutdown()
 
 
+@contextlib.contextmanager
+def session(engine: str, address: str | None) -> Iterator[Any]:
+    """The connected `ray` module while the block runs for engine "ray" (see connect), None for
+    "local": what a command that may run on either engine holds around its work."""
+    if engine != "ray":
+        yield None
+        return
+    with connect(address) as ray:
+        yield ray
+
+
 def _probe(address: str, where: str, timeout_s: float = 5.0) -> None:
     """Refuse an address nothing listens at within seconds: ray.init itself waits minutes for a
     cluster's control store before it gives up."""

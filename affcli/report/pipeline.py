@@ -25,7 +25,8 @@ from affcli.report.context import ReportContext
 from affcli.report.markdown import baseline_md, claims_md, paper_table_md
 from affcli.report.plan import CONCAT as CONCAT_BASELINES
 from affcli.report.plan import ReportPlan, command_line
-from affcli.report.runs import RunJob, aggregate, cached_eval, engine_session, ensure_dataset, ensure_runs, say
+from affcli.ray_cluster import session
+from affcli.report.runs import RunJob, aggregate, cached_eval, ensure_dataset, ensure_runs, say
 
 
 def train_runs(plan: ReportPlan) -> tuple[list[Path], dict[str, Path]]:
@@ -99,7 +100,7 @@ def build_report(plan: ReportPlan) -> Path:
     from affcli.data.tuples import load_rollouts
 
     scenario = scenarios.get(plan.scenario)
-    with engine_session(plan):  # --engine ray: one cluster for the collection and the training runs
+    with session(plan.engine, plan.address):  # --engine ray: one cluster for the collection and the training runs
         dataset = ensure_dataset(plan)
         ours_ckpts, base_ckpts = train_runs(plan)
     say("evaluating")

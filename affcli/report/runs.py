@@ -4,7 +4,6 @@
 
 from __future__ import annotations
 
-import contextlib
 import json
 import sys
 from dataclasses import dataclass, replace
@@ -99,23 +98,14 @@ def ensure_runs(plan: ReportPlan, jobs: list[RunJob]) -> list[Path]:
     # a Ray worker's folder is not this one: every path it gets is absolute
     remote_plan = replace(plan, dataset=plan.dataset.resolve(), runs=plan.runs.resolve(), out=plan.out.resolve(),
                           config=plan.config.resolve() if plan.config else None, threads=plan.threads or 1)
-    todo = [job for job in jobs if finished(plan.runs / job.name) is None]
+    found = {job.name: finished(plan.runs / job.name) for job in jobs}  # None: to train (or resume)
+    todo = [job for job in jobs if found[job.name] is None]
     for job in todo:
         say(f"training {plan.runs / job.name} (a Ray task)")
     with connect(plan.address) as ray:
-        done = dict(zip((j.name for j in todo),
-                        ordered_map(ray, _ensure_job, ((remote_plan, j) for j in todo), in_flight=cluster_cpus(ray))))
-    return [done[job.name] if job.name in done else _ensure_job(plan, job) for job in jobs]
-
-
-def engine_session(plan: ReportPlan):
-    """A context holding the report's Ray connection (--engine ray), so that the collection and the
-    training runs share one cluster; nothing for the local engine."""
-    if plan.engine != "ray":
-        return contextlib.nullcontext()
-    from affcli.ray_cluster import connect
-
-    return connect(plan.address)
+        found.update(zip((j.name for j in todo),
+                         ordered_map(ray, _ensure_job, ((remote_plan, j) for j in todo), in_flight=cluster_cpus(ray))))
+    return [found[job.name] for job in jobs]
 
 
 def _ensure_job(plan: ReportPlan, job: RunJob) -> Path:
