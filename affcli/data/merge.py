@@ -19,7 +19,7 @@ import hashlib
 from pathlib import Path
 import numpy as np
 
-from affcli.data.derive import Part, with_tables, write_derived
+from affcli.data.derive import COPY_ROWS, Part, with_tables, write_derived
 from affcli.data.manifest import ACTION_ARRAYS
 from affcli.data.schema import upgrade_manifest
 from affcli.data.store import OWNED_KEYS, DatasetStore
@@ -143,8 +143,8 @@ def _drop_duplicates(parts: list[Part], names: dict[str, list[str]], dedupe: boo
 def _row_digests(part: Part, names: dict[str, list[str]]) -> list[bytes]:
     """One digest per row of the part: its agent and object names (after remapping), depth and effect."""
     store, out = part.store, []
-    for start in range(0, len(part.rows), 256):
-        rows = part.rows[start:start + 256]
+    for start in range(0, len(part.rows), COPY_ROWS):  # the same bounded blocks the copy reads
+        rows = part.rows[start:start + COPY_ROWS]
         code = {k: part.codes[k][store.read(k, rows).astype(np.int64)] for k in names}
         depth, effect = store.read("depth", rows), store.read("effect", rows)
         for i in range(len(rows)):
