@@ -109,6 +109,9 @@ def layout(name: str, cfg: dict, seed: int):
         "object": ArraySpec((), "int16"),
         "outcome": ArraySpec((), "int16"),
         "seed": ArraySpec((), "int64"),
+        # the rollout's real length in seconds: every trajectory is stored on normalised time t in
+        # [0, 1] (T samples), and t * duration is the time since its start
+        "duration": ArraySpec((), "float32"),
         "effect": ArraySpec((T, mod.EFFECT["dim"]), "float32"),
         "depth": ArraySpec((H, W), "float32"),
         **{f"{name}/{a}": ArraySpec((T, agents[a]["dof"]), "float32") for name in ("joints", other_channel(cfg)) for a in agents},
@@ -136,6 +139,8 @@ def _worker_init(name: str, cfg: dict, pool_worker: bool = False) -> None:
 
 
 def _worker_run(job: tuple[int, dict, int]) -> dict[str, np.ndarray]:
+    from affcli.sim.control import CONTROL_HZ
+
     index, item, seed = job
     world, cfg, mod = _W["world"], _W["cfg"], _W["mod"]
     world.reset()
@@ -150,6 +155,7 @@ def _worker_run(job: tuple[int, dict, int]) -> dict[str, np.ndarray]:
         "object": np.array([item["object"]], np.int16),
         "outcome": np.array([ro.outcome], np.int16),
         "seed": np.array([seed], np.int64),
+        "duration": np.array([len(ro.action) / CONTROL_HZ], np.float32),
         "effect": resample(ro.effect, T)[None].astype(np.float32),
         "depth": ro.depth[None].astype(np.float32),
     }

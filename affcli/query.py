@@ -16,6 +16,7 @@ nearest or min-pool resize): `given_from_files(..., object_method=DepthMethod(..
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -24,6 +25,7 @@ import torch
 
 from affcli import checkpoint
 from affcli.data.depth_image import DepthMethod, prepare
+from affcli.data.normalize import duration_key
 from affcli.errors import InputError
 from affcli.model.std_map import IDENTITY, StdMap
 from affcli.io import MAX_T, as_observation, atomic_write_text, check_finite, output_dir, write_image_png, write_npy
@@ -44,6 +46,16 @@ class ChannelResult:
     # `mean`, which is the most probable of them); empty for a one-Gaussian model
     mode_weights: np.ndarray = field(default_factory=lambda: np.zeros(0))
     mode_means: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    # a timed model (Channels.timed), trajectories: the predicted real duration of the rollout in
+    # seconds (the median exp(mu) of the log-normal) and its std to first order (duration x sigma);
+    # None for the object, a fixed-length model or a baseline
+    duration: float | None = None
+    duration_std: float | None = None
+
+    @property
+    def times(self) -> np.ndarray | None:
+        """(T,) seconds from the start of each sample of `mean` (a trajectory with a duration)."""
+        return None if self.duration is None else np.linspace(0.0, self.duration, len(self.mean))
 
     @property
     def ambiguous(self) -> bool:
@@ -85,19 +97,24 @@ class Prediction:
             "weights": self.weights,
             "outputs": {c: {"shape": list(r.mean.shape), "mean_std": r.mean_std, "mean_std_normalised": r.mean_std_norm,
                             "std_recalibrated": r.recalibrated, "ambiguity_threshold": r.threshold, "ambiguous": r.ambiguous,
-                            **({"mode_weights": r.mode_weights.tolist()} if len(r.mode_weights) else {})}
+                            **({"mode_weights": r.mode_weights.tolist()} if len(r.mode_weights) else {}),
+                            **({"duration_s": r.duration, "duration_std_s": r.duration_std} if r.duration is not None else {})}
                         for c, r in self.outputs.items()},
             **({"feasibility": {a: f.to_json() for a, f in self.feasibility.items()}} if self.feasibility else {}),
         }
 
     def save(self, out: Path) -> list[Path]:
-        """NAME.npy + NAME_std.npy per trajectory; object.png (16-bit mm), object.npy, object_std.npy; query.json."""
+        """NAME.npy + NAME_std.npy per trajectory (and NAME_t.npy, its samples' times in seconds, from a
+        timed model); object.png (16-bit mm), object.npy, object_std.npy; query.json."""
         output_dir(out)
         written = []
         for c, r in self.outputs.items():
             write_npy(out / f"{c}.npy", r.mean)
             write_npy(out / f"{c}_std.npy", r.std)
             written += [out / f"{c}.npy", out / f"{c}_std.npy"]
+            if r.times is not None:
+                write_npy(out / f"{c}_t.npy", r.times)
+                written.append(out / f"{c}_t.npy")
             for k, m in enumerate(r.mode_means):  # the alternatives, most probable first
                 write_npy(out / f"{c}_mode{k}.npy", m)
                 written.append(out / f"{c}_mode{k}.npy")
@@ -209,11 +226,12 @@ class Predictor:
             latent = self.model.encode(image, obs_t, obs_y, obs_mask, torch.from_numpy(w))
             modes = self.model.decode_modes(latent, {c: grid for c in self.channels.traj}, want)
             pred = {c: m.point() for c, m in modes.items()}
+            durations = self.model.decode_durations(latent, want)  # {} for a fixed-length model
         else:  # a baseline reads the same inputs as a batch (targets: the grid; no target values)
             targets = {c: torch.zeros(B, grid.shape[1], d) for c, d in self.channels.traj.items()}
             batch = Batch(image, obs_t, obs_y, obs_mask, {c: grid for c in self.channels.traj}, targets,
                           torch.ones(B, len(self.names)), torch.from_numpy(w))
-            modes, pred = {}, self.model.predict(batch, want)
+            modes, pred, durations = {}, self.model.predict(batch, want), {}
         results = []
         for b, g in enumerate(checked):
             outputs = {}
@@ -227,6 +245,8 @@ class Predictor:
                 if c == "object":
                     mean, std = mean[..., 0], std[..., 0]
                 res = ChannelResult(mean, std, float(std.mean()), std_norm, self.thresholds.get(c), c in self.std_maps)
+                if c in durations:
+                    res.duration, res.duration_std = self.duration(c, *(float(x[b]) for x in durations[c]))
                 if c in modes and modes[c].mean.shape[1] > 1:
                     gate = modes[c].weight[b].numpy()
                     order = np.argsort(-gate, kind="stable")
@@ -239,6 +259,12 @@ class Predictor:
             results.append(Prediction(list(g), weights_used, outputs, str(self.path)))
         return results
 
+
+    def duration(self, channel: str, mean: float, std: float) -> tuple[float, float]:
+        """A duration head's normalised log-duration (mean, std) -> (seconds, std in seconds)."""
+        mu = float(self.norm.denorm(duration_key(channel), np.array([mean]))[0])
+        sigma = float(self.norm.denorm_std(duration_key(channel), np.array([std]))[0])
+        return math.exp(mu), math.exp(mu) * sigma
 
     def feasibility_many(self, givens: list[dict], agent: str, actions: list[np.ndarray] | None = None,
                          thresholds: dict[str, float] | None = None) -> list[Feasibility]:

@@ -10,8 +10,9 @@ a collected one, so that a lab trains on its own robots' data (docs/datasets-imp
 The scenario file (TOML, SCHEMA below) names the agents with their joint columns, the objects with
 their split, the actions, outcomes, effect columns, T, the image size and the depth method
 (data/depth_image.py). Each episode's trajectories are resampled onto T points evenly spread over the
-time all its CSVs cover (linear interpolation on their `t` columns, one clock per episode), as a
-collected rollout is resampled onto normalised time.
+time all its CSVs cover (linear interpolation on their `t` columns, one clock per episode, in
+seconds), as a collected rollout is resampled onto normalised time; the length of that time is the
+row's `duration`, as in a collected store.
 
 All or nothing: every episode is read and checked, and its depth image prepared, before the store is
 created; the first problem is one InputError naming the episode, and no store is made. The rows then
@@ -189,6 +190,7 @@ class Episode:
     depth: np.ndarray  # (H, W) float32 m
     effect: np.ndarray  # (T, d_effect) float32, the effect columns' units
     joints: np.ndarray  # (T, dof) float32, the acting agent's joint columns
+    duration: float  # s: the stretch of time its CSVs share (the resampled span; t is in seconds)
 
 
 def episode_folders(root: Path) -> list[Path]:
@@ -214,10 +216,10 @@ def read_episode(folder: Path, sc: RecordedScenario) -> Episode:
             "effect": _read_columns(_required(folder, "effect.csv"), sc.effect["columns"]),
             agent: _read_columns(_required(folder, f"{agent}.csv"), sc.agents[agent]["joints"]),
         }
-        resampled = _resample(tables, sc.T)
+        resampled, span = _resample(tables, sc.T)
     except InputError as err:  # the io readers name the whole path; the episode's name says the folder
         raise InputError(f"episode {folder.name}: " + str(err).replace(f"{folder}{os.sep}", "")) from None
-    return Episode(folder.name, codes, depth, resampled["effect"], resampled[agent])
+    return Episode(folder.name, codes, depth, resampled["effect"], resampled[agent], span)
 
 
 def _required(folder: Path, name: str) -> Path:
@@ -275,16 +277,17 @@ def _read_columns(path: Path, columns: list[str]) -> tuple[np.ndarray, np.ndarra
     return t, data[:, [header.index(c) for c in columns]]
 
 
-def _resample(tables: dict[str, tuple[np.ndarray, np.ndarray]], T: int) -> dict[str, np.ndarray]:
-    """Each (t, values) onto T points evenly spread over the time every table covers (module doc)."""
+def _resample(tables: dict[str, tuple[np.ndarray, np.ndarray]], T: int) -> tuple[dict[str, np.ndarray], float]:
+    """Each (t, values) onto T points evenly spread over the time every table covers (module doc),
+    and the length of that time (the episode's duration)."""
     lo = max(t[0] for t, _ in tables.values())
     hi = min(t[-1] for t, _ in tables.values())
     if hi <= lo:
         spans = ", ".join(f"{name} t {t[0]:g}..{t[-1]:g}" for name, (t, _) in tables.items())
         raise InputError(f"its CSVs share no stretch of time ({spans}); they must use one clock")
     grid = lo + (hi - lo) * np.linspace(0.0, 1.0, T)  # (T,)
-    return {name: np.stack([np.interp(grid, t, v[:, j]) for j in range(v.shape[1])], axis=1).astype(np.float32)
-            for name, (t, v) in tables.items()}
+    return ({name: np.stack([np.interp(grid, t, v[:, j]) for j in range(v.shape[1])], axis=1).astype(np.float32)
+             for name, (t, v) in tables.items()}, float(hi - lo))
 
 
 def read_episodes(root: Path, sc: RecordedScenario, skip_bad: bool = False) -> tuple[list[Episode], list[dict[str, str]]]:
@@ -343,6 +346,7 @@ def layout(sc: RecordedScenario, root: Path, scenario_file: Path, episodes: list
     }
     arrays = {
         **{k: ArraySpec((), "int16") for k in ROW_KEYS},
+        "duration": ArraySpec((), "float32"),  # s, as a collected store's
         "effect": ArraySpec((sc.T, len(sc.effect["columns"])), "float32"),
         "depth": ArraySpec((H, W), "float32"),
         **{f"joints/{a}": ArraySpec((sc.T, e["dof"]), "float32") for a, e in agents.items()},
@@ -354,6 +358,7 @@ def rows(sc: RecordedScenario, episodes: list[Episode]) -> dict[str, np.ndarray]
     """The store's arrays for the episodes, in order: (N,) codes, (N, T, d) effect, (N, H, W) depth,
     (N, T, dof) joints per agent (zero rows where another agent acted, as in a collected store)."""
     out: dict[str, np.ndarray] = {k: np.array([e.codes[k] for e in episodes], np.int16) for k in ROW_KEYS}
+    out["duration"] = np.array([e.duration for e in episodes], np.float32)
     out["effect"] = np.stack([e.effect for e in episodes])
     out["depth"] = np.stack([e.depth for e in episodes])
     for code, (a, entry) in enumerate(sc.agents.items()):

@@ -37,7 +37,7 @@ from affcli.evaluation.loading import pick_device, run_evaluator
 from affcli.io import output_dir
 from affcli.lock import writer_lock
 from affcli.model.baseline import BaselineConfig
-from affcli.model.config import Channels, ModelConfig, TrainConfig
+from affcli.model.config import Channels, ModelConfig, TrainConfig, lr_at
 from affcli.model.kinds import BLENDED, CONCAT, KNN, build_model, check_kind
 from affcli.run_record import RunRecord
 
@@ -177,6 +177,8 @@ def train_step(s: Session) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
                            image_of_object=tcfg.image_of_object, image_targets=tcfg.image_targets,
                            share_images=tcfg.share_images).to(s.device)
     loss, per = s.model.loss(batch)
+    for group in s.optimizer.param_groups:
+        group["lr"] = lr_at(tcfg, s.step)
     s.optimizer.zero_grad(set_to_none=True)
     loss.backward()
     if s.world is not None:

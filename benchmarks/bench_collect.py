@@ -41,10 +41,16 @@ REFERENCE_DIGESTS = {
 }
 
 
+# arrays a store gained after the reference digests were recorded: not physics that could have
+# changed (the `duration` of a rollout is its recorded sample count over the control rate)
+ADDED_SINCE_REFERENCE = {"duration"}
+
+
 def store_digest(store) -> str:
-    """sha256 over every array of a DatasetStore: its name, dtype, shape and bytes, in name order."""
+    """sha256 over every array of a DatasetStore but ADDED_SINCE_REFERENCE: its name, dtype, shape
+    and bytes, in name order."""
     h = hashlib.sha256()
-    for name in sorted(store.specs):
+    for name in sorted(set(store.specs) - ADDED_SINCE_REFERENCE):
         a = store.read(name)
         h.update(f"{name} {a.dtype.str} {a.shape}\n".encode())
         h.update(a.tobytes())

@@ -31,10 +31,11 @@ def affcli(*args: str, capsys) -> tuple[int, list[str]]:
 
 # -- a recordings folder written from a store (the inverse of the import) --------------------------------
 def write_recordings(store: DatasetStore, folder: Path, columns: list[str]) -> Path:
-    """One episode folder per row: depth.png (mm), effect.csv and AGENT.csv on t = 0..1, meta.json."""
+    """One episode folder per row: depth.png (mm), effect.csv and AGENT.csv on t = 0..duration (s), meta.json."""
     m = store.manifest
-    agents, t = list(m["agents"]), np.linspace(0.0, 1.0, m["T"])
+    agents = list(m["agents"])
     for i in range(store.committed):
+        t = np.linspace(0.0, float(store.read("duration", [i])[0]), m["T"])
         ep = folder / f"episode_{i:04d}"
         ep.mkdir(parents=True)
         codes = {k: int(store.read(k, [i])[0]) for k in ("agent", "object", "action", "outcome")}
@@ -80,7 +81,7 @@ def lab_store(path: Path) -> DatasetStore:
         "action_channel": "measured",
     }
     arrays = {**{k: ArraySpec((), "int16") for k in ("agent", "action", "object", "outcome")},
-              "effect": ArraySpec((T, 3), "float32"), "depth": ArraySpec((H, W), "float32"),
+              "duration": ArraySpec((), "float32"), "effect": ArraySpec((T, 3), "float32"), "depth": ArraySpec((H, W), "float32"),
               **{f"joints/{a}": ArraySpec((T, len(j)), "float32") for a, j in AGENTS.items()}}
     rng = np.random.default_rng(0)
     agent = np.arange(N) % 2
@@ -91,7 +92,7 @@ def lab_store(path: Path) -> DatasetStore:
     joints = {a: np.where((agent == k)[:, None, None], rng.normal(size=(N, T, len(j))), 0.0)
               for k, (a, j) in enumerate(AGENTS.items())}
     store = DatasetStore.create(path, manifest, arrays, N)
-    store.append({"agent": agent, "action": np.arange(N) // 3, "object": np.arange(N) % 3,
+    store.append({"agent": agent, "action": np.arange(N) // 3, "object": np.arange(N) % 3, "duration": 1.0 + 0.25 * np.arange(N),
                   "outcome": np.arange(N) % 2, "effect": rng.normal(size=(N, T, 3)) * 0.01, "depth": depth,
                   **{f"joints/{a}": v for a, v in joints.items()}})
     store.finalize()
@@ -117,6 +118,8 @@ def assert_same_rows(a: DatasetStore, b: DatasetStore) -> None:
     assert b.committed == a.committed
     for name in ("agent", "action", "object", "outcome", "effect", *(f"joints/{x}" for x in a.manifest["agents"])):
         np.testing.assert_array_equal(b.read(name), a.read(name), err_msg=name)
+    # the duration: the span of the episode's t column (seconds), the collected one's
+    np.testing.assert_allclose(b.read("duration"), a.read("duration"), rtol=1e-6)
     np.testing.assert_allclose(b.read("depth"), a.read("depth"), atol=0.0005 + 1e-6, rtol=0)
 
 
@@ -333,6 +336,7 @@ def test_the_shipped_example_imports_and_a_bad_episode_is_skipped_only_when_aske
     store = DatasetStore.open(out)
     assert store.committed == 6 and store.manifest["camera"]["width"] == 64
     assert {store.manifest["outcomes"][k] for k in store.read("outcome")} == {"inserted", "not_inserted"}
+    np.testing.assert_allclose(store.read("duration"), 2.3, rtol=1e-6)  # its t columns run 0..2.3 s, as the collection did
 
     bad = tmp_path / "episodes"
     shutil.copytree(EXAMPLE / "episodes", bad)

@@ -219,3 +219,76 @@ def test_nearest_rollout_replays_the_retrieved_recording(move_run, tmp_path):
                  ["--nearest-rollout", str(robot), "-c", "somewhere", "--demo", str(demos)]):
         proc = run_cli("imitate", *args)
         assert proc.returncode == 2 and proc.stderr.count("affcli: error:") == 1 and "Traceback" not in proc.stderr
+
+
+def _without_durations(store, out):
+    """A copy of `store` as stores were written before the `duration` array (its folder and its
+    manifest entry removed): the fixed-length case."""
+    shutil.copytree(store, out)
+    shutil.rmtree(out / "rollouts" / "duration")
+    meta = json.loads((out / "zarr.json").read_text())
+    del meta["attributes"]["affcli"]["arrays"]["duration"]
+    (out / "zarr.json").write_text(json.dumps(meta))
+    return out
+
+
+def test_real_durations_are_recorded_predicted_and_played(move_run, tmp_path):
+    """The store records each rollout's real duration; a model trained on it predicts the duration
+    of what it generates, `query` writes time stamps, `eval` scores the durations, `imitate` plays
+    the predicted duration; a store without durations trains a fixed-length model, as before."""
+    from affcli import imitation as im
+    from affcli.data.tuples import load_rollouts
+
+    robot, demos, run = move_run
+    ro = load_rollouts(robot)
+    rows, cfg = im.load_demos(robot)
+    # the recorded sample count over the control rate; the estimate read off the trajectory (when
+    # the arm comes to rest) agrees with it for strikes and runs short for pushes, whose cosine
+    # deceleration fades out slowly (docs/imitation.md, step 5: -1.5 ... +1.1 % and -6 ... -13 %)
+    rest = np.array([im.playback_duration(q.astype(float), cfg) for q in ro.joints["xarm7"]]) / ro.duration - 1
+    strike = np.array([r.kind == "strike" for r in rows])
+    assert strike.any() and (~strike).any()
+    assert np.all(np.abs(rest[strike]) < 0.02) and np.all((rest[~strike] < -0.04) & (rest[~strike] > -0.16)), rest
+    # query: the duration in query.json and the time stamps of every sample; --T resamples them
+    run_cli("dataset", "export", str(robot), "--rollout", "2", "--out", str(tmp_path / "in"), check_rc=0)
+    out = tmp_path / "q"
+    run_cli("query", "-c", str(run), "--object", str(tmp_path / "in" / "object.png"), "--effect",
+            str(tmp_path / "in" / "effect_final.npz"), "--want", "xarm7", "--T", "40", "--out", str(out), check_rc=0)
+    q = json.loads((out / "query.json").read_text())["outputs"]["xarm7"]
+    t = np.load(out / "xarm7_t.npy")
+    assert t.shape == (40,) and t[0] == 0 and t[-1] == pytest.approx(q["duration_s"], rel=1e-6)
+    assert 3.0 < q["duration_s"] < 10.0 and q["duration_std_s"] > 0
+    # eval: a duration table per configuration
+    ev = json.loads(run_cli("eval", str(run), "--split", "train", "--json", "--out", str(tmp_path / "ev"), check_rc=0).stdout)
+    assert set(ev["duration_generation"]["all"]) == {"effect", "xarm7"}
+    assert "Predicted durations" in (tmp_path / "ev" / "table.md").read_text()
+    # imitate: the model's duration by default, the rest-based one on request
+    model, rest_run = (json.loads(run_cli("imitate", "-c", str(run), "--demo", str(demos), "--index", "2", "--no-execute",
+                                          "--json", "-q", "--duration", d, check_rc=0).stdout)["results"][0] for d in ("model", "rest"))
+    assert model["duration"] == pytest.approx(json.loads(run_cli(
+        "query", "-c", str(run), "--object", str(tmp_path / "in" / "object.png"), "--effect", str(tmp_path / "in" / "effect_final.npz"),
+        "--want", "xarm7", "--json", check_rc=0).stdout)["outputs"]["xarm7"]["duration_s"], rel=0.5)
+    assert model["duration"] != rest_run["duration"]
+    # a store without durations: a fixed-length model (no duration heads, no time stamps), and
+    # --duration model is refused in one line
+    old = _without_durations(robot, tmp_path / "old.zarr")
+    fixed = tmp_path / "fixed"
+    run_cli("train", str(old), "--out", str(fixed), "--config", str(robot.parent / "tiny.toml"), "--steps", "20", "-q", check_rc=0)
+    from safetensors.numpy import load_file
+
+    plain = load_file(sorted(fixed.glob("ckpt-*"))[-1] / "model.safetensors")
+    assert not any(k.startswith("durations.") for k in plain)
+    # the duration heads are a read-out: trained on the same rows, every other weight is the
+    # fixed-length model's, bit for bit
+    timed = tmp_path / "timed"
+    run_cli("train", str(robot), "--out", str(timed), "--config", str(robot.parent / "tiny.toml"), "--steps", "20", "-q", check_rc=0)
+    both = load_file(sorted(timed.glob("ckpt-*"))[-1] / "model.safetensors")
+    assert set(both) - set(plain) and all(np.array_equal(v, both[k]) for k, v in plain.items())
+    out = tmp_path / "q-fixed"
+    run_cli("query", "-c", str(fixed), "--object", str(tmp_path / "in" / "object.png"), "--effect",
+            str(tmp_path / "in" / "effect_final.npz"), "--want", "xarm7", "--out", str(out), check_rc=0)
+    assert not (out / "xarm7_t.npy").exists() and "duration_s" not in (out / "query.json").read_text()
+    proc = run_cli("imitate", "-c", str(fixed), "--demo", str(demos), "--index", "0", "--no-execute", "--duration", "model")
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "does not predict durations" in proc.stderr
+    proc = run_cli("imitate", "-c", str(run), "--demo", str(demos), "--duration", "sometimes")
+    assert proc.returncode == 2 and "--duration must be one of" in proc.stderr

@@ -106,3 +106,110 @@ def test_the_point_prediction_is_the_top_mode_with_the_mixtures_spread_about_it(
     assert float(m) == 2.0
     assert float(s) == pytest.approx(np.sqrt(0.25 * (0.01 + 4.0) + 0.75 * 0.01), rel=1e-5)
 
+
+
+def test_the_learning_rate_warms_up_then_decays_to_its_floor_and_constant_stays_put():
+    from affcli.errors import ConfigError
+    from affcli.model.config import TrainConfig, lr_at
+
+    cos = TrainConfig(steps=1000, lr=3e-3, warmup_steps=100, lr_decay="cosine", lr_final=0.05).validate()
+    lrs = np.array([lr_at(cos, k) for k in range(cos.steps)])
+    assert lrs[0] == pytest.approx(3e-5) and lrs[99] == pytest.approx(3e-3)  # linear warm-up to lr
+    assert np.all(np.diff(lrs[:100]) > 0) and np.all(np.diff(lrs[100:]) <= 0)
+    assert lrs[-1] == pytest.approx(3e-3 * 0.05, rel=1e-3)  # the half cosine ends at lr * lr_final
+    assert lr_at(cos, 5000) == pytest.approx(3e-3 * 0.05)  # past the end (a run extended by --steps)
+    const = TrainConfig(lr=1e-3).validate()
+    assert {lr_at(const, k) for k in (0, 1, 3999)} == {1e-3}  # exactly the configured value: old runs unchanged
+    for bad in ({"lr_decay": "step"}, {"warmup_steps": -1}, {"lr_final": 1.5}):
+        with pytest.raises(ConfigError, match="lr_decay"):
+            TrainConfig(**bad).validate()
+
+
+# -- real durations (stores with a `duration` array: Channels.timed) --------------------------------
+def _timed(ro: Rollouts) -> Rollouts:
+    """ro with a real duration per rollout: 2 + row / 10 s (the effect is unrelated: only the rows matter)."""
+    ro.extras["duration"] = (2.0 + np.arange(ro.n) / 10.0).astype(np.float32)
+    return ro
+
+
+def test_a_timed_batch_carries_each_channels_own_rollout_duration_and_nan_for_a_store_without():
+    from affcli.data.normalize import duration_key
+
+    ro = _timed(_rollouts(["object", "outcome"]))
+    norm = _norm(ro)
+    timed = Channels((H, H), 3, (("ur10", 2),), T, timed=True)
+    rows = np.flatnonzero(ro.train_mask())
+    s = Sampler([(build_tuples(ro, rows), 1.0)], timed, norm)
+    b = s.fixed(0, ["object"], np.random.default_rng(0), 3)
+    seconds = {c: np.exp(norm.denorm(duration_key(c), b.duration[c].numpy()[:, None])[:, 0]) for c in ("effect", "ur10")}
+    for c in seconds:  # every sample's duration is that of a training rollout of its tuple
+        assert (np.abs(seconds[c][:, None] - ro.duration[rows][None]).min(axis=1) < 1e-4).all()
+    # normalised log-seconds, fitted on the rows the normaliser is given (_norm: all of them)
+    assert norm.mean[duration_key("effect")][0] == pytest.approx(np.log(ro.duration).mean(), rel=1e-5)
+    # mixed in (a demo or replay store written before durations): NaN, so no loss on it
+    old = _rollouts(["object", "outcome"])
+    b = Sampler([(build_tuples(old, np.flatnonzero(old.train_mask())), 1.0)], timed, norm).fixed(0, ["object"], np.random.default_rng(0), 3)
+    assert all(torch.isnan(v).all() for v in b.duration.values())
+    # a fixed-length model reads no durations at all
+    assert _sampler(ro).fixed(0, ["object"], np.random.default_rng(0), 3).duration is None
+
+
+def test_duration_heads_exist_only_for_a_timed_store_and_their_loss_skips_unknown_durations():
+    from affcli.model.cnmp import BlendedCNMP
+    from affcli.model.config import ModelConfig
+
+    cfg = ModelConfig(latent=16, hidden=16, conv_channels=(4, 4, 4))
+    fixed = Channels((H, H), 3, (("ur10", 2),), T)
+    torch.manual_seed(0)
+    plain = BlendedCNMP(fixed, cfg)
+    torch.manual_seed(0)
+    timed = BlendedCNMP(Channels((H, H), 3, (("ur10", 2),), T, timed=True), cfg)
+    extra = set(timed.state_dict()) - set(plain.state_dict())
+    assert extra and all(k.startswith("durations.") for k in extra)
+    # built last: every other parameter is initialised as in a fixed-length model
+    assert all(torch.equal(v, timed.state_dict()[k]) for k, v in plain.state_dict().items())
+    ro = _timed(_rollouts(["object", "outcome"]))
+    rows = np.flatnonzero(ro.train_mask())
+    s = Sampler([(build_tuples(ro, rows), 1.0)], timed.channels, _norm(ro))
+    batch = s.draw(np.random.default_rng(0), 16, 3, 4, 1.0)
+    _, per = timed.loss(batch)
+    assert {"duration/effect", "duration/ur10"} <= set(per)
+    batch.duration = {c: torch.full_like(v, float("nan")) for c, v in batch.duration.items()}
+    loss, per = timed.loss(batch)
+    assert torch.isfinite(loss) and float(per["duration/effect"]) == 0.0  # nothing to learn from
+
+
+def test_a_duration_head_learns_a_duration_that_the_effect_tells():
+    """Durations that follow the effect's amplitude: given the effect alone, the head's
+    prediction has less than half the error of the mean duration (the mechanism, without a collection)."""
+    from affcli.data.normalize import duration_key
+    from affcli.model.cnmp import BlendedCNMP
+    from affcli.model.config import ModelConfig
+
+    ro = _rollouts(["rollout"])
+    # each rollout's effect is a ramp of its own amplitude a, and it lasts longer the larger a: the
+    # latent must hold a to reconstruct the effect, and the head (a read-out) maps it to seconds
+    a = np.random.default_rng(1).uniform(0.5, 2.0, ro.n)
+    ro.effect[:] = (a[:, None, None] * np.linspace(0, 1, T)[None, :, None]).astype(np.float32)
+    ro.extras["duration"] = np.exp(0.6 * a + 0.8).astype(np.float32)  # 3-7 s
+    rows = np.flatnonzero(ro.train_mask())
+    norm = _norm(ro)
+    channels = Channels((H, H), 3, (("ur10", 2),), T, timed=True)
+    torch.manual_seed(0)
+    model = BlendedCNMP(channels, ModelConfig(latent=32, hidden=64, conv_channels=(4, 4, 4)))
+    s = Sampler([(build_tuples(ro, rows), 1.0)], channels, norm)
+    opt = torch.optim.Adam(model.parameters(), lr=3e-3)
+    rng = np.random.default_rng(0)
+    for _ in range(300):
+        loss, _ = model.loss(s.draw(rng, 32, T, 5, 1.0))
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    b = s.fixed(0, ["effect"], np.random.default_rng(1), T)
+    with torch.no_grad():
+        latent = model.encode(b.image, b.obs_t, b.obs_y, b.obs_mask, b.weights)
+        mean, _ = model.decode_durations(latent, ["effect"])["effect"]
+    seconds = lambda x: np.exp(norm.denorm(duration_key("effect"), x.numpy()[:, None])[:, 0])  # noqa: E731
+    pred, true = seconds(mean), seconds(b.duration["effect"])
+    err = np.sqrt(np.mean((pred - true) ** 2))
+    assert err < 0.5 * true.std()  # the mean duration's error is true.std() (measured: 0.20 x)

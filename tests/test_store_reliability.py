@@ -254,6 +254,19 @@ def test_negative_depth_refused_by_validate_and_load(tmp_path: Path) -> None:
         load_rollouts(path)
 
 
+def test_a_duration_of_zero_is_refused_by_validate_and_load(tmp_path: Path) -> None:
+    path = tmp_path / "s.zarr"
+    store = DatasetStore.create(path, manifest(), {**ARRAYS, "duration": ArraySpec((), "float32")}, N)
+    bad = {**rows(0, N), "duration": np.full(N, 4.5)}
+    bad["duration"][7] = 0.0
+    store.append(bad)
+    store.finalize()
+    with pytest.raises(StoreError, match=r"rollouts/duration rows 0\.\.9: a duration of 0 s"):
+        DatasetStore.open(path).validate()
+    with pytest.raises(StoreError, match="duration holds a duration ≤ 0 s"):
+        load_rollouts(path)
+
+
 # ---------------------------------------------------------------------- self-description
 
 

@@ -94,12 +94,14 @@ def query(
     from affcli.cli.console import stdout_console
 
     table = Table(title=f"given {'+'.join(summary['given'])} (weights {', '.join(f'{k}={v:.2f}' for k, v in summary['weights'].items())})")
-    for col in ("channel", "shape", "mean std", "ambiguous", "can cause the effect"):
+    timed = any("duration_s" in r for r in summary["outputs"].values())  # a model trained on real durations
+    for col in ("channel", "shape", "mean std", *(("duration (s)",) if timed else ()), "ambiguous", "can cause the effect"):
         table.add_column(col)
     feasible = summary.get("feasibility", {})
     for c, r in summary["outputs"].items():
         f = feasible.get(c, {}).get("feasible")
-        table.add_row(c, "x".join(map(str, r["shape"])), f"{r['mean_std']:.4g}", "yes" if r["ambiguous"] else "no",
+        dur = (f"{r['duration_s']:.3g} ± {r['duration_std_s']:.2g}" if "duration_s" in r else "–",) if timed else ()
+        table.add_row(c, "x".join(map(str, r["shape"])), f"{r['mean_std']:.4g}", *dur, "yes" if r["ambiguous"] else "no",
                       "–" if f is None else ("yes" if f else "NO: its action is predicted not to cause it"))
     stdout_console().print(table)
     if out is not None:

@@ -9,6 +9,7 @@ any array hold data, ``committed`` being the root attribute ``affcli.committed``
 the first always ``"rollout"``::
 
     agent, action, object, outcome, seed   ("rollout",)
+    duration                               ("rollout",)  (stores written before it lack it)
     effect                                 ("rollout", "time", "effect_dim")
     depth                                  ("rollout", "y", "x")
     joints/<agent>                         ("rollout", "time", "joint")
@@ -21,7 +22,8 @@ and these attributes (schema ``affcli_schema`` = 1; keys not listed are absent):
     description    str        what one row holds
     units          str        unit of every value: depth "m"; effect the manifest's effect.units
                               (e.g. "m", "N"); joints "mixed" (see column_units) or "rad"; codes
-                              "code into manifest <table>"; absent where unknown (seed, extras)
+                              "code into manifest <table>"; duration "s"; absent where unknown
+                              (seed, extras)
     code_table     str        codes only: the manifest key that the codes index ("agents": the
                               order of its keys; roll's direction extra: "directions")
     effect_name    str        effect only: the manifest's effect.name (e.g. "object_displacement")
@@ -157,6 +159,10 @@ def array_metadata(name: str, spec: ArraySpec, manifest: dict[str, Any]) -> tupl
         )
     elif name == "seed" and ndim == 0:
         attrs["description"] = "per-rollout RNG seed (derived from the manifest seed and the row index)"
+    elif name == "duration" and ndim == 0:
+        dims = ("rollout",)
+        attrs.update(description="the rollout's real length: every trajectory's samples are evenly spread over "
+                     "these seconds (normalised time t in [0, 1] is t * duration seconds from its start)", units="s")
     elif name == "effect" and ndim == 2:
         dims = ("rollout", "time", "effect_dim")
         info = manifest.get("effect") if isinstance(manifest.get("effect"), dict) else {}

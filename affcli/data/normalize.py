@@ -15,6 +15,11 @@ from affcli.data.tuples import Rollouts
 STD_FLOOR = 1e-3
 
 
+def duration_key(channel: str) -> str:
+    """The normaliser's entry for a trajectory channel's log-duration (stores with durations)."""
+    return f"duration/{channel}"
+
+
 @dataclass
 class Normalizer:
     mean: dict[str, np.ndarray]  # channel -> (d,) ((1,) for object depth)
@@ -34,6 +39,13 @@ class Normalizer:
             own = rows[ro.agent[rows] == code]
             if own.size:
                 put(a, ro.joints[a][own].reshape(-1, ro.joints[a].shape[-1]))
+        if ro.duration is not None:  # log seconds: durations are positive and vary by factors
+            log_d = np.log(ro.duration)
+            put(duration_key("effect"), log_d[rows, None])
+            for code, a in enumerate(ro.agents):
+                own = rows[ro.agent[rows] == code]
+                if own.size:
+                    put(duration_key(a), log_d[own, None])
         return cls(mean, std)
 
     def norm(self, channel: str, x: np.ndarray) -> np.ndarray:

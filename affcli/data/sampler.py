@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from affcli.data.normalize import Normalizer
+from affcli.data.normalize import Normalizer, duration_key
 from affcli.data.tuples import TupleSet
 from affcli.errors import InputError
 from affcli.model.batch import Batch
@@ -112,8 +112,10 @@ class Sampler:
             obs_mask[name] = torch.from_numpy((np.arange(max_obs)[None] < n_obs[:, c:c + 1]).astype(np.float32))
             tgt_t[name] = torch.from_numpy((ti / (T - 1)).astype(np.float32)[..., None])
             tgt_y[name] = torch.from_numpy(np.ascontiguousarray(y[b, ti]))
+        duration = ({c: torch.from_numpy(rows[duration_key(c)]) for c in self.channels.traj}
+                    if self.channels.timed else None)
         return Batch(torch.from_numpy(rows["object"]), obs_t, obs_y, obs_mask, tgt_t, tgt_y,
-                     torch.from_numpy(present.astype(np.float32)), torch.from_numpy(weights))
+                     torch.from_numpy(present.astype(np.float32)), torch.from_numpy(weights), duration=duration)
 
     def n_tuples(self, ts_index: int = 0) -> int:
         return self.sources[ts_index][0].n
@@ -151,6 +153,13 @@ class _Prepared:
         for o in np.unique(obj):
             self.obj_rows[o, :self.obj_counts[o]] = rows[obj == o]
         self.object = ro.object
+        # normalised log-durations per trajectory channel (a timed model); NaN where the store has
+        # none (a store recorded before durations, mixed in as a demo or replay: no duration loss)
+        self.duration = {}
+        if channels.timed:
+            log_d = np.log(ro.duration) if ro.duration is not None else np.full(ro.n, np.nan)
+            self.duration = {c: norm.norm(duration_key(c), log_d[:, None])[:, 0] if duration_key(c) in norm.mean
+                             else np.full(ro.n, np.nan, np.float32) for c in channels.traj}
 
     def gather(self, tup: np.ndarray, rng: np.random.Generator,
                image_of_object: bool = False, share_images: bool = False) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]:
@@ -176,18 +185,25 @@ class _Prepared:
                 u = rng.random(B)
             image_row = self.obj_rows[o, (u * self.obj_counts[o]).astype(np.int64)]
         rows = {"object": self.depth[image_row], "effect": self.traj["effect"][anchor]}
+        if self.duration:
+            rows[duration_key("effect")] = self.duration["effect"][anchor]
         present = [np.ones(B, bool), np.ones(B, bool)]
         for a, code in zip(self.agent_names, self.agent_code):
             u = rng.random(B)  # drawn for every agent, present or not, so the stream is layout-independent
             if code < 0:
                 present.append(np.zeros(B, bool))
                 rows[a] = np.zeros((B, self.T, self.dofs[a]), np.float32)  # masked out: never read
+                if self.duration:
+                    rows[duration_key(a)] = np.full(B, np.nan, np.float32)
                 continue
             count = self.ts.counts[tup, code]
             pick = self.ts.members[tup, code, (u * np.maximum(count, 1)).astype(np.int64)]
             has = count > 0
             present.append(has)
-            rows[a] = self.traj[a][np.where(has, pick, anchor)]
+            row = np.where(has, pick, anchor)
+            rows[a] = self.traj[a][row]
+            if self.duration:
+                rows[duration_key(a)] = self.duration[a][row]
         return rows, np.stack(present, axis=1), image_row
 
 

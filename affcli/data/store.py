@@ -511,6 +511,8 @@ class DatasetStore:
                         problems.append(f"{where}: non-finite values")
                     if name == "depth" and block.size and block.min() < 0:
                         problems.append(f"{where}: negative depth {float(block.min()):g} (metres from the camera)")
+                    if name == "duration" and block.size and block.min() <= 0:
+                        problems.append(f"{where}: a duration of {float(block.min()):g} s (a rollout's real length is > 0)")
                     if name in tables and block.size:
                         lo, hi = int(block.min()), int(block.max())
                         if lo < 0 or hi >= tables[name]:

@@ -39,6 +39,13 @@ class Rollouts:
     def n(self) -> int:
         return len(self.agent)
 
+    @property
+    def duration(self) -> np.ndarray | None:
+        """(N,) each rollout's real length in seconds, or None for a store recorded without it (its
+        trajectories are on normalised time only)."""
+        d = self.extras.get("duration")
+        return None if d is None else d.reshape(self.n).astype(np.float64)
+
     def train_mask(self) -> np.ndarray:
         """(N,) bool: rows of the training split. Object split from the manifest; a scenario may
         also store a per-row `split` extra (0 train, 1 test) for held-out tasks of the same object."""
@@ -101,6 +108,8 @@ def load_rollouts(path: str | Path) -> Rollouts:
     for name, a in arrays.items():
         if a.dtype.kind == "f" and not np.isfinite(a).all():
             raise StoreError(f"{store.path}: array {name} holds NaN or inf values; {validate}")
+    if "duration" in arrays and arrays["duration"].size and arrays["duration"].min() <= 0:
+        raise StoreError(f"{store.path}: array duration holds a duration ≤ 0 s (each rollout's real length); {validate}")
     if arrays["depth"].size and arrays["depth"].min() < 0:
         raise StoreError(f"{store.path}: array depth holds negative values (metres from the camera); {validate}")
     for name, size in code_table_sizes(manifest).items():

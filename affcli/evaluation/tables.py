@@ -28,7 +28,7 @@ import torch
 from affcli import checkpoint
 from affcli.data.sources import DataSource, source_tuples
 from affcli.errors import InputError
-from affcli.evaluation.evaluator import EVAL_OBS, Evaluator, predict_batch, rms_errors
+from affcli.evaluation.evaluator import EVAL_OBS, Evaluator, duration_errors, predict_batch, rms_errors
 from affcli.evaluation.loading import EvalSession, load_for_eval
 from affcli.io import atomic_write_text, output_dir
 
@@ -67,9 +67,15 @@ class EvalResult:
     meta: dict  # checkpoint, model, scenario, split, draws, channels, units
     groups: dict[str, dict[str, dict[str, dict[str, float]]]]  # {"all": {"object": {"effect": {mean, std, n}}}}
     calibration: dict | None = None  # `affcli eval`'s calibration of the std (analysis/calibration_report.py)
+    # a timed model: group -> configuration -> channel -> {rms_s, median_rel} of the predicted
+    # duration (mean over the draws; evaluator.duration_errors); None for a fixed-length model
+    durations: dict | None = None
 
     def to_json(self) -> dict:
         out = {**self.meta, "groups": self.groups, "generation": {g: generation_errors(t) for g, t in self.groups.items()}}
+        if self.durations is not None:
+            out["durations"] = self.durations
+            out["duration_generation"] = {g: duration_generation(t) for g, t in self.durations.items()}
         if self.calibration is not None:
             out["calibration"] = {c: {k: {m: v for m, v in st.items() if m not in ("levels", "observed")} for k, st in both.items()}
                                   for c, both in self.calibration["channels"].items()}
@@ -84,6 +90,17 @@ def generation_errors(table: dict) -> dict[str, float]:
         vals = [row[channel]["mean"] for cfg, row in table.items() if channel in row and channel not in cfg.split("+")]
         if vals:
             out[channel] = float(np.mean(vals))
+    return out
+
+
+def duration_generation(table: dict) -> dict[str, dict[str, float]]:
+    """Per channel: the mean of each duration error over the configurations that do not give the
+    channel (as generation_errors does for the trajectories)."""
+    out = {}
+    for channel in dict.fromkeys(c for row in table.values() for c in row):
+        rows = [row[channel] for cfg, row in table.items() if channel in row and channel not in cfg.split("+")]
+        if rows:
+            out[channel] = {k: float(np.mean([r[k] for r in rows])) for k in rows[0]}
     return out
 
 
@@ -150,6 +167,7 @@ def evaluate_target(target: EvalTarget, draws: int = DRAWS, configs: list[tuple[
     if len(groups) == 2:  # a single outcome: its table is the "all" table
         groups = {"all": None}
     acc: dict = {g: {} for g in groups}  # group -> config -> channel -> [RMS per draw]
+    dur: dict = {g: {} for g in groups}  # group -> config -> channel -> [duration errors per draw]
     for given in configs or input_configurations(names):
         cols = [names.index(c) for c in given]
         for d in range(draws):
@@ -161,6 +179,8 @@ def evaluate_target(target: EvalTarget, draws: int = DRAWS, configs: list[tuple[
                 if rows.any():
                     for ch, v in rms_errors(pred, batch, ev.channels, ev.norm, rows).items():
                         acc[g].setdefault(config_name(given), {}).setdefault(ch, []).append((v, int(rows.sum())))
+                    for ch, v in duration_errors(s.model, batch.to(s.device), ev.channels, ev.norm, rows).items():
+                        dur[g].setdefault(config_name(given), {}).setdefault(ch, []).append(v)
     tables = {g: {cfg: {ch: {"mean": float(np.mean([v for v, _ in vals])), "std": float(np.std([v for v, _ in vals])),
                              "n": vals[0][1]} for ch, vals in row.items()} for cfg, row in t.items()} for g, t in acc.items()}
     units = {"object": "normalised depth", "effect": ev.channels.effect_units or "effect units",
@@ -169,7 +189,9 @@ def evaluate_target(target: EvalTarget, draws: int = DRAWS, configs: list[tuple[
             "split": split, "dataset": str(dataset or s.record.dataset.path), "draws": draws, "channels": names,
             "units": units, "step": s.record.step, "n_tuples": int(ts.n),
             "obs": min(target.obs, ev.channels.T)}
-    return EvalResult(meta, tables)
+    durations = ({g: {cfg: {ch: {k: float(np.mean([v[k] for v in vals])) for k in vals[0]} for ch, vals in row.items()}
+                      for cfg, row in t.items()} for g, t in dur.items()} if any(dur.values()) else None)
+    return EvalResult(meta, tables, durations=durations)
 
 
 # -- writing ---------------------------------------------------------------------------------------------
@@ -201,6 +223,16 @@ def result_markdown(res: EvalResult) -> str:
         parts += [f"## {'all tuples' if g == 'all' else g.replace('=', ': ')}", "", table_markdown(table, m["channels"], m["units"]), "",
                   "Generation error (mean over the configurations that do not give the channel): "
                   + ", ".join(f"{ch} {fmt(v)}" for ch, v in sorted(gen[g].items())), ""]
+    if res.durations is not None:
+        table = res.durations["all"]
+        configs = list(table)
+        parts += ["## Predicted durations (all tuples)", "",
+                  "RMS error in seconds (median relative error) of each rollout's predicted real duration.", "",
+                  "| duration of \\ given | " + " | ".join(configs) + " |", "|" + "---|" * (len(configs) + 1)]
+        for ch in dict.fromkeys(c for row in table.values() for c in row):
+            cells = [f"{fmt(table[c][ch]['rms_s'])} ({100 * table[c][ch]['median_rel']:.1f} %)" if ch in table[c] else "–" for c in configs]
+            parts.append(f"| {ch} (s) | " + " | ".join(cells) + " |")
+        parts.append("")
     return "\n".join(parts)
 
 

@@ -9,6 +9,9 @@ from pathlib import Path
 from affcli.errors import InputError
 
 
+DURATION_SOURCES = ("auto", "model", "rest")
+
+
 @dataclass
 class ImitateConfig:
     checkpoint: Path | None = None  # run or checkpoint folder; None: checkpoints/move or the newest move run
@@ -27,6 +30,10 @@ class ImitateConfig:
     export_rate: float | None = None  # Hz: write the joint trajectory as CSV for a real xArm
     seed: int = 0  # torch's seed (prediction and physics are deterministic; kept for the convention)
     nearest_rollout: Path | None = None  # instead of the model: replay the nearest training rollout of this store (retrieve.py)
+    # the playback duration: "model" = the duration the model predicts (a model trained on a store
+    # with real durations), "rest" = read off when the generated arm comes to rest
+    # (playback_duration), "auto" = model where the checkpoint predicts durations, else rest
+    duration: str = "auto"
 
     @property
     def executes(self) -> bool:
@@ -52,6 +59,7 @@ def validate(ic: ImitateConfig) -> None:
         (ic.export_rate is not None and ic.out is None, "--export-rate writes OUT/xarm7_joints.csv: give --out DIR"),
         (not (math.isfinite(ic.threshold) and ic.threshold > 0), f"--threshold must be a positive distance, got {ic.threshold * 100:g} cm"),
         (ic.video_fps < 1, f"--video-fps must be ≥ 1, got {ic.video_fps}"),
+        (ic.duration not in DURATION_SOURCES, f"--duration must be one of {', '.join(DURATION_SOURCES)}, got {ic.duration!r}"),
         (ic.effect_points < 1, f"--effect-points must be ≥ 1, got {ic.effect_points}"),
         (ic.video is not None and Path(ic.video).suffix.lower() != ".mp4", f"--video writes an mp4 file: give a path ending in .mp4, got {ic.video}"),
         (ic.nearest_rollout is not None and ic.demo is None, "--nearest-rollout retrieves by a demo's object and final displacement: it needs --demo"),

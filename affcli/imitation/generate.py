@@ -1,11 +1,13 @@
 """The model side of imitation: find and load the move model, build its query (object image + effect
 observations), generate the xArm 7's action, bring it within the joint limits, and read its playback
-duration from the trajectory.
+duration.
 
 The model's trajectories live on normalised time, and the duration of a move rollout varies (a push
-takes as long as its distance, a strike's stroke is learnt). The playback duration is therefore read
-from the generated trajectory itself: a move rollout ends with the arm at rest for the scenario's
-fixed `[motion] wait`, so D = wait / (1 - t_rest), where t_rest is when the generated arm comes to rest.
+takes as long as its distance, a strike's stroke is learnt). A model trained on a store that records
+each rollout's real duration predicts it (cnmp.DurationHead), and that is the playback duration. For
+an older model it is read from the generated trajectory itself: a move rollout ends with the arm at
+rest for the scenario's fixed `[motion] wait`, so D = wait / (1 - t_rest), where t_rest is when the
+generated arm comes to rest.
 """
 
 from __future__ import annotations
@@ -148,17 +150,25 @@ def clip_to_limits(q: np.ndarray, lower: np.ndarray, upper: np.ndarray, names: l
 
 # -- duration ---------------------------------------------------------------------------------------
 # -- generation -------------------------------------------------------------------------------------
-def generate(predictor, givens: list[dict], cfg: dict, limits=None) -> list[Generated]:
+def generate(predictor, givens: list[dict], cfg: dict, limits=None, duration: str = "auto") -> list[Generated]:
     """The xArm action for each `given` (object image + effect observations), in one batched pass:
-    mean and std, the mean brought within the joint limits (reported), and its playback duration.
-    `limits`: (lower, upper, names) as `joint_limits()` gives them (the default)."""
+    mean and std, the mean brought within the joint limits (reported), and its playback duration
+    (`duration`: ImitateConfig.duration). `limits`: (lower, upper, names) as `joint_limits()` gives
+    them (the default)."""
+    from affcli.model.kinds import BLENDED
+
     lower, upper, names = joint_limits() if limits is None else limits
+    timed = predictor.channels.timed and predictor.kind == BLENDED
+    if duration == "model" and not timed:
+        raise InputError(f"--duration model: checkpoint {predictor.path} does not predict durations (it was trained "
+                         "on a store without them, or is a baseline); use --duration rest")
     out = []
     for pred in predictor.predict_many(givens, want=[AGENT], T=predictor.channels.T):  # the dataset's T
         r = pred[AGENT]
         mean = np.asarray(r.mean, dtype=float)
         action, clip = clip_to_limits(mean, lower, upper, names)
-        out.append(Generated(mean, np.asarray(r.std, dtype=float), action, clip, playback_duration(action, cfg),
+        seconds = r.duration if timed and duration != "rest" else playback_duration(action, cfg)
+        out.append(Generated(mean, np.asarray(r.std, dtype=float), action, clip, seconds,
                              r.mean_std, r.mean_std_norm, r.threshold, r.ambiguous,
                              predictor.channels.action_channel == "measured"))
     return out

@@ -17,7 +17,8 @@ from affcli.model.config import Channels
 def retrieve(store: Path, demos: list[Demo], cfg: dict) -> list[Generated]:
     """For each demo, the recorded xArm 7 action (the store's action channel) of the training rollout
     of `store` of the same object whose final displacement (x, y) is nearest the demo's, as a
-    `Generated` with zero std; `cfg` is the demo store's move config (for the playback duration).
+    `Generated` with zero std, played over the rollout's recorded duration (read from the trajectory,
+    playback_duration, for a store recorded without durations); `cfg` is the demo store's move config.
     InputError when the store is no move robot store, or has no training rollout of a demo's object."""
     from affcli.data.tuples import load_rollouts
 
@@ -35,5 +36,6 @@ def retrieve(store: Path, demos: list[Demo], cfg: dict) -> list[Generated]:
             raise InputError(f"--nearest-rollout {store} has no training rollout of {d.object!r}")
         best = rows[np.argmin(np.linalg.norm(final[rows] - d.effect[-1, :2], axis=1))]
         q = ro.joints[AGENT][best].astype(float)
-        out.append(Generated(q, np.zeros_like(q), q, Clip(), playback_duration(q, cfg), 0.0, 0.0, None, False, measured))
+        seconds = float(ro.duration[best]) if ro.duration is not None else playback_duration(q, cfg)
+        out.append(Generated(q, np.zeros_like(q), q, Clip(), seconds, 0.0, 0.0, None, False, measured))
     return out

@@ -29,13 +29,17 @@ class Batch:
     # decoder is the costliest part of a step; like a trajectory's target points, which are a random
     # subset of its time grid, the image targets are a subset of the batch
     image_targets: torch.Tensor | None = None
+    # stores with durations (Channels.timed): channel -> (B,) normalised log-duration of the rollout
+    # that gives the channel's trajectory (NaN where its store has none: no loss there)
+    duration: dict[str, torch.Tensor] | None = None
 
     def to(self, device) -> Batch:
         move = lambda d: {k: v.to(device) for k, v in d.items()}  # noqa: E731
         opt = lambda v: None if v is None else v.to(device)  # noqa: E731
         return Batch(self.image.to(device), move(self.obs_t), move(self.obs_y), move(self.obs_mask),
                      move(self.tgt_t), move(self.tgt_y), self.present.to(device), self.weights.to(device), self.tuples,
-                     opt(self.unique_image), opt(self.image_of), opt(self.image_targets))
+                     opt(self.unique_image), opt(self.image_of), opt(self.image_targets),
+                     None if self.duration is None else move(self.duration))
 
     def encoder_images(self) -> tuple[torch.Tensor, torch.Tensor | None]:
         """The images the encoder reads and, when they are the distinct ones, each sample's index into them."""

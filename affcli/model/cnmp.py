@@ -119,6 +119,23 @@ class TrajDecoder(nn.Module):
         return self.modes(latent, t).point()
 
 
+class DurationHead(nn.Module):
+    """L^F -> mean and std of the normalised log-duration of a channel's rollout (stores with real
+    durations, Channels.timed). Trained as a read-out of the latent (BlendedCNMP.loss). One Gaussian
+    even with modes > 1: its std covers alternatives that last differently long (roll's UR10 palm
+    and finger pushes, 4.1 and 4.9 s)."""
+
+    def __init__(self, cfg: ModelConfig):
+        super().__init__()
+        self.net = mlp(cfg.latent, cfg.hidden, 2, 2)
+        self.floor = cfg.std_floor
+
+    def forward(self, latent: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        # latent (B, Z) -> mean, std (B,)
+        mean, raw = self.net(latent).unbind(dim=-1)
+        return mean, F.softplus(raw) + self.floor
+
+
 class ImageEncoder(nn.Module):
     """Normalised depth image -> latent: three stride-2 convolutions, then a linear layer."""
 
@@ -214,6 +231,8 @@ class BlendedCNMP(nn.Module):
         self.object_decoder = ImageDecoder(channels.image_size, cfg, cfg.modes)
         self.encoders = nn.ModuleDict({c: TrajEncoder(d, cfg) for c, d in channels.traj.items()})
         self.decoders = nn.ModuleDict({c: TrajDecoder(d, cfg, cfg.modes) for c, d in channels.traj.items()})
+        # built last and only for a timed store: a fixed-length run initialises (and trains) as before
+        self.durations = nn.ModuleDict({c: DurationHead(cfg) for c in channels.traj}) if channels.timed else None
 
     def encode(self, image: torch.Tensor | None, obs_t: dict, obs_y: dict, obs_mask: dict, weights: torch.Tensor,
                image_of: torch.Tensor | None = None) -> torch.Tensor:
@@ -246,6 +265,13 @@ class BlendedCNMP(nn.Module):
         """Mean and std of every wanted channel: object (B, 1, H, W), trajectories (B, n, d)."""
         return {name: m.point() for name, m in self.decode_modes(latent, tgt_t, want).items()}
 
+    def decode_durations(self, latent: torch.Tensor, want: list[str]) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
+        """Mean and std (B,) of the normalised log-duration of every wanted trajectory channel (a
+        timed model; {} otherwise)."""
+        if self.durations is None:
+            return {}
+        return {c: self.durations[c](latent) for c in want if c in self.durations}
+
     def predict(self, batch: Batch, want: list[str] | None = None) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
         """Mean and std of every (wanted) channel at the batch's targets, from its given channels."""
         image, image_of = batch.encoder_images()
@@ -268,4 +294,14 @@ class BlendedCNMP(nn.Module):
             mask = batch.present[rows, c]
             total = total + (nll * mask).sum() / len(mask)
             per[name] = ((nll * mask).sum() / mask.sum().clamp(min=1.0)).detach()
+        if batch.duration is not None:
+            # a read-out of the latent: no gradient flows back into the encoders, so the trajectories
+            # and the image are trained exactly as in a fixed-length model (with the duration NLL in
+            # the shared loss, move's held-out xArm error after 4000 steps was 0.0195 rad, not 0.0137)
+            for c, (mean, std) in self.decode_durations(latent.detach(), list(self.channels.traj)).items():
+                y = batch.duration[c]  # (B,)
+                mask = batch.present[:, self.names.index(c)] * torch.isfinite(y)
+                nll = gaussian_nll(torch.nan_to_num(y)[:, None], mean[:, None], std[:, None])  # (B,)
+                total = total + (nll * mask).sum() / len(mask)
+                per[f"duration/{c}"] = ((nll * mask).sum() / mask.sum().clamp(min=1.0)).detach()
         return total, per

@@ -25,6 +25,10 @@ class Channels:
     # which recording of the action the joint channels are: "commanded" (the controller's targets, the
     # paper's action) or "measured" (stores collected before the choice existed hold measured joints)
     action_channel: str = "measured"
+    # the store records each rollout's real duration (its `duration` array): the model then also
+    # predicts every generated trajectory's duration (cnmp.DurationHead); stores without it are
+    # fixed-length, on normalised time only, as before
+    timed: bool = False
 
     @property
     def names(self) -> list[str]:
@@ -40,17 +44,18 @@ class Channels:
     def from_manifest(cls, m: dict) -> Channels:
         return cls(tuple(m["image_size"]), int(m["effect"]["dim"]),
                    tuple((a, int(e["dof"])) for a, e in m["agents"].items()), int(m["T"]),
-                   m["effect"].get("units", ""), m.get("action_channel", "measured"))
+                   m["effect"].get("units", ""), m.get("action_channel", "measured"), "duration" in m.get("arrays", {}))
 
     def to_json(self) -> dict:
         return {"image_size": list(self.image_size), "effect_dim": self.effect_dim,
                 "agents": [list(a) for a in self.agents], "T": self.T, "effect_units": self.effect_units,
-                "action_channel": self.action_channel}
+                "action_channel": self.action_channel, **({"timed": True} if self.timed else {})}
 
     @classmethod
     def from_json(cls, obj: dict) -> Channels:
         return cls(tuple(obj["image_size"]), int(obj["effect_dim"]), tuple((a, int(d)) for a, d in obj["agents"]),
-                   int(obj["T"]), obj.get("effect_units", ""), obj.get("action_channel", "measured"))
+                   int(obj["T"]), obj.get("effect_units", ""), obj.get("action_channel", "measured"),
+                   bool(obj.get("timed", False)))
 
 
 @dataclass
@@ -89,6 +94,12 @@ class TrainConfig:
     steps: int = 4000  # optimiser steps in total (a resumed run continues up to this)
     batch_size: int = 64  # affordance tuples per step
     lr: float = 1e-3  # Adam learning rate (the CNMP papers use 1e-4 with batch 1; we batch 64)
+    # the learning-rate schedule (lr_at): a linear warm-up from 0 over warmup_steps, then constant
+    # ("constant") or a half cosine down to lr * lr_final at the last step ("cosine"). A function of
+    # the step alone, so a resumed run continues it bit for bit
+    warmup_steps: int = 0
+    lr_decay: str = "constant"
+    lr_final: float = 0.1
     max_obs: int = 10  # observations per trajectory channel: uniform in 1..max_obs per sample
     n_targets: int = 25  # target time points per trajectory channel per sample
     keep_prob: float = 0.5  # channel dropping: each present channel is kept with this probability
@@ -129,6 +140,9 @@ class TrainConfig:
             raise ConfigError(f"train.checkpoint_seconds must be > 0, got {self.checkpoint_seconds}")
         if not 0 < self.lr < 1:
             raise ConfigError(f"train.lr must be in (0, 1), got {self.lr}")
+        if self.warmup_steps < 0 or self.lr_decay not in LR_DECAYS or not 0 <= self.lr_final <= 1:
+            raise ConfigError(f"train.warmup_steps must be ≥ 0, train.lr_decay one of {', '.join(LR_DECAYS)} and "
+                              f"train.lr_final in [0, 1]; got {self.warmup_steps}, {self.lr_decay!r}, {self.lr_final}")
         if not 0 <= self.final_obs_prob <= 1:
             raise ConfigError(f"train.final_obs_prob must be in [0, 1], got {self.final_obs_prob}")
         if self.val_every < 0 or self.val_every == 1:
@@ -138,6 +152,22 @@ class TrainConfig:
         if self.device not in ("auto", "cpu", "cuda"):
             raise ConfigError(f"train.device must be auto, cpu or cuda, got {self.device!r}")
         return self
+
+
+LR_DECAYS = ("constant", "cosine")
+
+
+def lr_at(cfg: TrainConfig, step: int) -> float:
+    """The learning rate of optimiser step `step` (0-based) under cfg's schedule."""
+    import math
+
+    if step < cfg.warmup_steps:
+        return cfg.lr * (step + 1) / cfg.warmup_steps
+    if cfg.lr_decay == "constant":
+        return cfg.lr
+    span = max(cfg.steps - cfg.warmup_steps, 1)
+    frac = min((step - cfg.warmup_steps) / span, 1.0)
+    return cfg.lr * (cfg.lr_final + (1 - cfg.lr_final) * 0.5 * (1 + math.cos(math.pi * frac)))
 
 
 def from_dict(cls, obj: dict, where: str):

@@ -28,6 +28,9 @@ POSITION_GAIN = 0.1
 # driving it closed never uses more than the motor's force, which is what bounds the grip
 BACKDRIVE_TOL = 2e-3
 HOLD_FACTOR = 10.0
+# control ticks per second: one action (and effect) sample is recorded per tick, so a rollout of n
+# samples lasted n / CONTROL_HZ seconds (the store's `duration`)
+CONTROL_HZ = 60.0
 
 
 @dataclass
@@ -322,7 +325,7 @@ class Agent:
             out.append(seed)
         return np.array(out)
 
-    def run(self, q_path: np.ndarray | None, closure_to: float | None, duration: float, hz: float = 60.0, guard=None,
+    def run(self, q_path: np.ndarray | None, closure_to: float | None, duration: float, hz: float = CONTROL_HZ, guard=None,
             closure_path: np.ndarray | None = None, reflex: bool = False) -> None:
         """Follow `q_path` (waypoints spread evenly over `duration`) while ramping the gripper closure
         to `closure_to`, or, with `closure_path` ((n,) one closure per waypoint), following it like the
