@@ -149,12 +149,18 @@ def load_record(path: Path) -> RunRecord:
     return read_meta(resolve(path))[0]
 
 
-def load_weights(model: torch.nn.Module, ckpt: Checkpoint) -> None:
+def load_weights(model: torch.nn.Module, ckpt: Checkpoint, new: tuple[str, ...] = ()) -> None:
+    """The checkpoint's weights into `model`, every one of them; `new`: prefixes of the model's
+    parameters that the checkpoint may lack (a channel added to it: transfer --new-agent), which keep
+    their fresh initialisation."""
     try:
-        model.load_state_dict(ckpt.weights, strict=True)
+        missing, unexpected = model.load_state_dict(ckpt.weights, strict=not new)
     except RuntimeError as err:
         first = str(err).strip().splitlines()[0]
         raise InputError(f"checkpoint {ckpt.path}: weights do not match its model config ({first})") from None
+    stray = [k for k in missing if not k.startswith(new)] + list(unexpected)
+    if stray:
+        raise InputError(f"checkpoint {ckpt.path}: weights do not match its model config ({stray[0]} missing or unexpected)")
 
 
 def _flatten_optim(state: dict) -> tuple[dict[str, torch.Tensor], dict]:

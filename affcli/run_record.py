@@ -41,7 +41,7 @@ CONTAINER_KEYS = ("format", "format_version", "saved", "optim_structure")
 RECORD_KEYS = {"schema_version", "model_kind", "model", "train", "channels", "norm", "scenario", "dataset",
                "sources", "eval_sets", "objects", "outcomes", "step", "parent", "baseline", "knn_size", "rng",
                "ambiguity", "demo", "replay_ratio", "val_score", "calibration", "feasibility", "world_size",
-               "rank_rngs"}
+               "rank_rngs", "train_only"}
 
 # train settings added after runs were first recorded, at the value that reproduces such a run (a
 # record without them was trained without validation, final-point observations, or images of
@@ -82,6 +82,9 @@ class RunRecord:
     # ranks 1.. at `step` (rank 0's is `rng`)
     world_size: int = 1
     rank_rngs: list[dict] | None = None
+    # transfer --new-agent with the shared space frozen: the channels whose encoder, decoder (and
+    # duration head) train; every other weight stays the parent's. None: every weight trains
+    train_only: list[str] | None = None
 
     # -- views ---------------------------------------------------------------------------------------
     @property
@@ -114,7 +117,7 @@ class RunRecord:
             out["baseline"] = to_json(self.baseline)
         if self.world_size > 1:  # a single-process record keeps the keys it has always had
             out["world_size"] = self.world_size
-        for key in ("knn_size", "rng", "replay_ratio", "val_score", "rank_rngs"):
+        for key in ("knn_size", "rng", "replay_ratio", "val_score", "rank_rngs", "train_only"):
             if getattr(self, key) is not None:
                 out[key] = getattr(self, key)
         if self.ambiguity:
@@ -176,6 +179,7 @@ class RunRecord:
                 feasibility={str(k): float(v) for k, v in obj.get("feasibility", {}).items()},
                 world_size=world_size,
                 rank_rngs=None if obj.get("rank_rngs") is None else [dict(r) for r in obj["rank_rngs"]],
+                train_only=None if obj.get("train_only") is None else [str(c) for c in obj["train_only"]],
             )
         except InputError:
             raise

@@ -98,11 +98,17 @@ def build_session(record: RunRecord, ckpt: checkpoint.Checkpoint | None = None,
         record = record.copy(knn_size=int(model.image.shape[0]))
     for src in (init_weights, ckpt):
         if src is not None:
-            checkpoint.load_weights(model, src)
+            checkpoint.load_weights(model, src, channel_prefixes(new_channels(record, src.record)))
     model.to(device)
+    params = list(model.parameters())
+    if record.train_only is not None:  # transfer --new-agent, shared space frozen
+        trained = channel_prefixes(record.train_only)
+        for name, p in model.named_parameters():
+            p.requires_grad_(name.startswith(trained))
+        params = [p for p in params if p.requires_grad]
     # fused: one kernel for every parameter's update instead of a loop of small ops per parameter
     # (an Adam step was 14 % of a batched step and most of a batch-1 step; docs/performance.md)
-    optimizer = torch.optim.Adam(model.parameters(), lr=tcfg.lr, fused=True) if record.trainable else None
+    optimizer = torch.optim.Adam(params, lr=tcfg.lr, fused=True) if record.trainable else None
     rng = np.random.default_rng(distributed.rank_seed(tcfg.seed, world))
     step = 0
     if ckpt is not None:
@@ -114,6 +120,17 @@ def build_session(record: RunRecord, ckpt: checkpoint.Checkpoint | None = None,
         rng.bit_generator.state = states[rank]
         step = ckpt.step
     return Session(record, model, optimizer, sampler, evaluator, rng, device, step, n_threads, world)
+
+
+def new_channels(record: RunRecord, source: RunRecord) -> list[str]:
+    """The trajectory channels of `record` that the checkpoint of `source` has no weights for."""
+    return [c for c in record.channels.traj if c not in source.channels.traj]
+
+
+def channel_prefixes(channels: list[str]) -> tuple[str, ...]:
+    """Parameter-name prefixes of the per-channel parts of the blended CNMP: encoder, decoder and
+    duration head of each trajectory channel."""
+    return tuple(f"{part}.{c}." for c in channels for part in ("encoders", "decoders", "durations"))
 
 
 def _group(world: distributed.World | None) -> tuple[int, ...]:
@@ -285,10 +302,13 @@ def save_session(s: Session, run_dir: Path, val_score: float | None = None) -> P
     if not s.main:
         return None
     s.model.eval()
-    record = s.record.copy(step=s.step, rng=states[0], rank_rngs=states[1:] or None, val_score=val_score,
-                           ambiguity=ambiguity_thresholds(s.model, s.evaluator, s.device),
-                           calibration={c: m.to_json() for c, m in fit_maps(s.model, s.evaluator, s.device).items()},
-                           feasibility=feasibility_thresholds(s.model, s.evaluator, s.device))
+    # a channel the training set cannot calibrate (a transfer --new-agent run's parent agents, absent
+    # from its demo) keeps the value its record came with (the parent's)
+    rec = s.record
+    record = rec.copy(step=s.step, rng=states[0], rank_rngs=states[1:] or None, val_score=val_score,
+                      ambiguity={**rec.ambiguity, **ambiguity_thresholds(s.model, s.evaluator, s.device)},
+                      calibration={**rec.calibration, **{c: m.to_json() for c, m in fit_maps(s.model, s.evaluator, s.device).items()}},
+                      feasibility={**rec.feasibility, **feasibility_thresholds(s.model, s.evaluator, s.device)})
     s.model.train()
     if val_score is not None:
         return checkpoint.save(run_dir, record, s.model, None, best=True)

@@ -1,0 +1,73 @@
+"""`affcli transfer --new-agent`: a robot the checkpoint has no channel for joins it, trained on a
+small demo of its own, without retraining the rest (a tiny real run on the small grasp collection:
+a UR10-only parent, Baxter as the newcomer)."""
+
+import json
+
+import numpy as np
+import pytest
+from safetensors.numpy import load_file
+
+from conftest import run_cli
+from test_model import TINY
+
+pytestmark = pytest.mark.heavy  # real collections / training runs: not in the fast tier
+
+
+def _weights(run):
+    return load_file(sorted(run.glob("ckpt-*"))[-1] / "model.safetensors")
+
+
+@pytest.fixture(scope="module")
+def parent(small_grasp, tmp_path_factory):
+    """(root, UR10-only store, Baxter-only store, UR10-only run)."""
+    root = tmp_path_factory.mktemp("newagent")
+    (root / "tiny.toml").write_text(TINY)
+    ur, bx = root / "ur10.zarr", root / "baxter.zarr"
+    run_cli("dataset", "filter", str(small_grasp), "--agents", "ur10", "--out", str(ur), check_rc=0)
+    run_cli("dataset", "filter", str(small_grasp), "--agents", "baxter", "--out", str(bx), check_rc=0)
+    run = root / "parent"
+    run_cli("train", str(ur), "--out", str(run), "--config", str(root / "tiny.toml"), "--steps", "40", "-q", check_rc=0)
+    return root, ur, bx, run
+
+
+def test_a_new_agent_joins_with_the_shared_space_frozen_or_fine_tuned(parent, small_grasp):
+    root, ur, bx, run = parent
+    frozen = root / "frozen"
+    run_cli("transfer", str(run), "--demo", str(bx), "--new-agent", "baxter", "--steps", "30", "--out", str(frozen), "-q", check_rc=0)
+    old, new = _weights(run), _weights(frozen)
+    added = set(new) - set(old)
+    assert added and all(k.split(".")[1] == "baxter" for k in added)  # encoders.baxter..., decoders.baxter...
+    assert all(np.array_equal(v, new[k]) for k, v in old.items())  # frozen: every parent weight as it was
+    meta = json.loads((sorted(frozen.glob("ckpt-*"))[-1] / "meta.json").read_text())
+    assert [a for a, _ in meta["channels"]["agents"]] == ["ur10", "baxter"] and meta["train_only"] == ["baxter"]
+    assert "baxter" in meta["norm"] and {"ur10", "baxter"} <= set(meta["ambiguity"])  # the parent's thresholds kept
+    # the newcomer's action generated from another robot's rollout of an object, and the model
+    # evaluated on the full store (both agents)
+    run_cli("dataset", "export", str(small_grasp), "--rollout", "0", "--out", str(root / "in"), check_rc=0)
+    out = json.loads(run_cli("query", "-c", str(frozen), "--object", str(root / "in" / "object.png"), "--agent",
+                             f"ur10={root / 'in' / 'ur10.npy'}", "--want", "baxter", "--json", check_rc=0).stdout)
+    assert out["outputs"]["baxter"]["shape"][1] == 8  # 7 joints + closure
+    ev = json.loads(run_cli("eval", str(frozen), "--dataset", str(small_grasp), "--split", "all", "--json",
+                            "--out", str(root / "ev"), check_rc=0).stdout)
+    assert "baxter" in ev["generation"]["all"] and "ur10" in ev["generation"]["all"]
+    # fine-tuned with replay: every weight trains
+    tuned = root / "tuned"
+    run_cli("transfer", str(run), "--demo", str(bx), "--new-agent", "baxter", "--shared", "finetune", "--steps", "30",
+            "--out", str(tuned), "-q", check_rc=0)
+    both = _weights(tuned)
+    assert set(both) == set(new) and not all(np.array_equal(v, both[k]) for k, v in old.items())
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--new-agent", "ur10"], "already has an agent 'ur10'"),
+    (["--new-agent", "panda"], "has no rollouts of 'panda'"),
+    (["--new-agent", "baxter", "--shared", "sometimes"], "--shared must be one of frozen, finetune"),
+    (["--shared", "finetune"], "give --new-agent NAME"),
+    ([], "is not a channel of the checkpoint"),
+])
+def test_bad_new_agent_input_is_one_line(parent, args, message, tmp_path):
+    root, ur, bx, run = parent
+    proc = run_cli("transfer", str(run), "--demo", str(bx), "--steps", "5", "--out", str(tmp_path / "x"), *args)
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and message in proc.stderr, proc.stderr
+    assert not (tmp_path / "x").exists()
