@@ -10,9 +10,9 @@ used, whatever its split (a held-out object is the point of a transfer demo).
 With `new_agent`, the demo brings a robot the checkpoint has no channel for (the paper's conclusion:
 "the only way [to introduce more robots] is to retrain the whole system"). The run adds that agent's
 encoder and decoder (freshly initialised; its normalisation fitted on the demo's rollouts of it) and
-trains them on the demo, with the shared affordance space either frozen (`shared = "frozen"`: every
-other weight stays the parent's, so the old agents answer exactly as before; no replay is needed) or
-fine-tuned with replay of the parent's data (`shared = "finetune"`).
+trains them on the demo, with the shared affordance space fine-tuned with replay of the parent's data
+(`shared = "finetune"`, the default) or frozen (`shared = "frozen"`: every other weight stays the
+parent's, so the old agents answer exactly as before; no replay is needed).
 """
 
 from __future__ import annotations
@@ -46,7 +46,11 @@ class TransferRun:
     resume: bool = False
     overwrite: bool = False
     new_agent: str | None = None  # the demo's agent to add as a new channel (module doc)
-    shared: str = "frozen"  # with new_agent: "frozen" or "finetune" (with replay) the shared space
+    # with new_agent: "finetune" (every weight, with replay) or "frozen" (only the new agent's) the
+    # shared space. Fine-tuning is the default: frozen, the new encoder is never asked to agree with
+    # the old agents (the demo's tuples hold only the newcomer), and grasp's UR10 generated from
+    # Baxter's action came out 4-5x worse (docs/results/new-agent.md)
+    shared: str = "finetune"
 
 
 SHARED_MODES = ("frozen", "finetune")

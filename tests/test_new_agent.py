@@ -34,7 +34,8 @@ def parent(small_grasp, tmp_path_factory):
 def test_a_new_agent_joins_with_the_shared_space_frozen_or_fine_tuned(parent, small_grasp):
     root, ur, bx, run = parent
     frozen = root / "frozen"
-    run_cli("transfer", str(run), "--demo", str(bx), "--new-agent", "baxter", "--steps", "30", "--out", str(frozen), "-q", check_rc=0)
+    run_cli("transfer", str(run), "--demo", str(bx), "--new-agent", "baxter", "--shared", "frozen", "--steps", "30",
+            "--out", str(frozen), "-q", check_rc=0)
     old, new = _weights(run), _weights(frozen)
     added = set(new) - set(old)
     assert added and all(k.split(".")[1] == "baxter" for k in added)  # encoders.baxter..., decoders.baxter...
@@ -51,10 +52,9 @@ def test_a_new_agent_joins_with_the_shared_space_frozen_or_fine_tuned(parent, sm
     ev = json.loads(run_cli("eval", str(frozen), "--dataset", str(small_grasp), "--split", "all", "--json",
                             "--out", str(root / "ev"), check_rc=0).stdout)
     assert "baxter" in ev["generation"]["all"] and "ur10" in ev["generation"]["all"]
-    # fine-tuned with replay: every weight trains
+    # fine-tuned with replay (the default): every weight trains
     tuned = root / "tuned"
-    run_cli("transfer", str(run), "--demo", str(bx), "--new-agent", "baxter", "--shared", "finetune", "--steps", "30",
-            "--out", str(tuned), "-q", check_rc=0)
+    run_cli("transfer", str(run), "--demo", str(bx), "--new-agent", "baxter", "--steps", "30", "--out", str(tuned), "-q", check_rc=0)
     both = _weights(tuned)
     assert set(both) == set(new) and not all(np.array_equal(v, both[k]) for k, v in old.items())
 
@@ -63,7 +63,7 @@ def test_a_new_agent_joins_with_the_shared_space_frozen_or_fine_tuned(parent, sm
     (["--new-agent", "ur10"], "already has an agent 'ur10'"),
     (["--new-agent", "panda"], "has no rollouts of 'panda'"),
     (["--new-agent", "baxter", "--shared", "sometimes"], "--shared must be one of frozen, finetune"),
-    (["--shared", "finetune"], "give --new-agent NAME"),
+    (["--shared", "frozen"], "give --new-agent NAME"),
     ([], "is not a channel of the checkpoint"),
 ])
 def test_bad_new_agent_input_is_one_line(parent, args, message, tmp_path):
@@ -71,3 +71,24 @@ def test_bad_new_agent_input_is_one_line(parent, args, message, tmp_path):
     proc = run_cli("transfer", str(run), "--demo", str(bx), "--steps", "5", "--out", str(tmp_path / "x"), *args)
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and message in proc.stderr, proc.stderr
     assert not (tmp_path / "x").exists()
+
+
+def test_the_panda_grasps_what_its_hand_spans_with_bounded_forces(tmp_path):
+    """The fifth agent (examples/new-robot/grasp-panda.toml: grasp with the Panda alone), one rollout
+    per object: lifted exactly the objects at most 8 cm across (its hand opens to 8 cm), with its 70 N
+    grip as the largest contact force and the objects not pressed into the table."""
+    from affcli.data.tuples import load_rollouts
+
+    from conftest import REPO
+
+    out = tmp_path / "panda.zarr"
+    run_cli("collect", "grasp", "--config", str(REPO / "examples" / "new-robot" / "grasp-panda.toml"), "-k", "1",
+            "--out", str(out), "-q", check_rc=0)
+    ro = load_rollouts(out)
+    assert ro.agents == ["panda"]
+    lifted = ro.outcome == ro.manifest["outcomes"].index("lifted")
+    for i, code in enumerate(ro.object):
+        params = ro.manifest["objects"][code]["params"]
+        across = 2 * params["radius"] if params["shape"] == "cylinder" else max(params["size"][:2])
+        assert lifted[i] == (across <= 0.0805), (ro.manifest["objects"][code]["name"], across, lifted[i])
+    assert ro.extras["max_contact_force"].max() < 80.0 and ro.extras["table_penetration"].max() < 0.002

@@ -12,7 +12,7 @@ from affcli.sim.urdf import composed_urdf
 from affcli.sim.world import World
 
 # TCP height above the table when closing on a 3 cm x 3 cm x 8 cm box
-GRASP_TCP = {"ur10": 0.035, "baxter": 0.012, "kuka": 0.05, "xarm7": 0.03}
+GRASP_TCP = {"ur10": 0.035, "baxter": 0.012, "kuka": 0.05, "xarm7": 0.03, "panda": 0.045}
 
 
 @pytest.fixture(scope="module")

@@ -43,7 +43,8 @@ def echo_checkpoint(path) -> None:
         return
     last = json.loads(lines[-1])
     table = Table(title=f"RMS reconstruction, every channel given (step {last['step']})")
-    channels = list(next(iter(last["rms"].values())))
+    # every channel any set has (a transfer --new-agent run's replay set lacks the new agent)
+    channels = list(dict.fromkeys(c for errs in last["rms"].values() for c in errs))
     table.add_column("split")
     for c in channels:
         table.add_column(c, justify="right")

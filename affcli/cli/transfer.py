@@ -21,13 +21,13 @@ def transfer(
     resume: bool = typer.Option(False, "--resume", help="Continue an interrupted transfer run in --out."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing run folder."),
     new_agent: Optional[str] = typer.Option(None, "--new-agent", help="Add this agent of the demo, which the checkpoint has no channel for: its encoder and decoder are trained on the demo (a new robot without retraining everything)."),
-    shared: str = typer.Option("frozen", "--shared", help="With --new-agent: frozen (every other weight stays the parent's; no replay) or finetune (all weights train, with --replay-ratio of the parent's data)."),
+    shared: str = typer.Option("finetune", "--shared", help="With --new-agent: finetune (all weights train, with --replay-ratio of the parent's data) or frozen (every other weight stays the parent's; no replay)."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress line."),
 ) -> None:
     from affcli.cli.console import echo_checkpoint
     from affcli.transfer import TransferRun, transfer as run_transfer
 
-    if shared != "frozen" and new_agent is None:
+    if shared != "finetune" and new_agent is None:
         from affcli.errors import ConfigError
 
         raise ConfigError("--shared chooses how a --new-agent run trains the shared space: give --new-agent NAME")

@@ -76,6 +76,8 @@ _BAXTER_RIGHT = ("right_s0", "right_s1", "right_e0", "right_e1", "right_w0", "ri
 _BAXTER_LEFT_TUCKED = {"left_s0": -0.6, "left_s1": -1.0, "left_e0": 0.0, "left_e1": 2.5, "left_w0": 0.0, "left_w1": 0.0, "left_w2": 0.0, "head_pan": 0.0}
 _KUKA_ARM = tuple(f"lbr_a{i}" for i in range(1, 8))
 _XARM_ARM = tuple(f"joint{i}" for i in range(1, 8))
+_PANDA_ARM = tuple(f"panda_joint{i}" for i in range(1, 8))
+PANDA_HOME = (0.0, -0.11, 0.0, -2.273, 0.0, 2.163, 0.785)  # TCP 0.3 m above the work area, pointing down
 
 _ROBOTIQ_CLOSED = 0.8
 _ROBOTIQ = GripperSpec(
@@ -161,6 +163,24 @@ def _registry() -> dict[str, AgentSpec]:
             base_xyz=(-0.45, 0.0, 0.0),
             base_yaw=0.0,
             home=(0.0, -0.1, 0.0, 1.263, 0.0, 1.363, 0.0),  # TCP 0.3 m above the work area
+        ),
+        # the fifth agent, in no default scenario (a robot that joins a trained model: transfer
+        # --new-agent; examples/new-robot/): the Franka Emika Panda with its own parallel hand
+        "panda": AgentSpec(
+            name="panda",
+            description="Franka Emika Panda (example-robot-data) with its own parallel hand",
+            composition=Composition(base="erd:panda_description/urdf/panda.urdf"),
+            arm_joints=_PANDA_ARM,
+            tcp_link="panda_hand_tcp",
+            gripper=GripperSpec(
+                drive={"panda_finger_joint1": (0.04, 0.0), "panda_finger_joint2": (0.04, 0.0)},
+                force=35.0,  # N per finger: the hand's 70 N continuous grasp force
+                max_opening=0.08,
+                pads=("panda_leftfinger", "panda_rightfinger"),
+            ),
+            base_xyz=(-0.5, 0.0, 0.0),
+            base_yaw=0.0,
+            home=PANDA_HOME,
         ),
     }
 
