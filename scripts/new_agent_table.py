@@ -58,14 +58,15 @@ def main() -> None:
             continue
         g = gen(folder, name)
         u = without(folder, name, "ur10", "baxter")
+        wall = f"{seconds[name]:.0f}" if name in seconds else "–"
         lines.append(f"| + baxter, shared space {shared} | {12 * k} | {NEW_STEPS} | {g['baxter']:.4f} | {g['baxter'] / full['baxter']:.2f} | "
-                     f"{u:.4f} | {u / parent['ur10']:.2f} | {from_agent(folder, name):.4f} | {seconds.get(name, float('nan')):.0f} |")
+                     f"{u:.4f} | {u / parent['ur10']:.2f} | {from_agent(folder, name):.4f} | {wall} |")
     if (folder / "eval-panda.json").exists():
         p, old = gen(folder, "panda"), gen(folder, "panda-old")
         lines += ["", "**The Panda joins the default grasp model** (UR10 + Baxter, the report's run; fine-tuned with replay, "
                   f"{NEW_STEPS} steps on its 120 rollouts of the training objects): held-out generation error panda "
-                  f"{p['panda']:.4f} rad; on the default store's held-out tuples the old agents "
-                  f"(generation error ur10 {old['ur10']:.4f} vs {full['ur10']:.4f}, baxter {old['baxter']:.4f} vs {full['baxter']:.4f} rad)."]
+                  f"{p['panda']:.4f} rad; on the default store's held-out tuples, the old agents' "
+                  f"generation error is ur10 {old['ur10']:.4f} rad (before: {full['ur10']:.4f}), baxter {old['baxter']:.4f} rad (before: {full['baxter']:.4f})."]
     atomic_write_text(folder / "table.md", "\n".join(lines) + "\n")
     print("\n".join(lines))
 
