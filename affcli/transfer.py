@@ -49,7 +49,7 @@ class TransferRun:
     # with new_agent: "finetune" (every weight, with replay) or "frozen" (only the new agent's) the
     # shared space. Fine-tuning is the default: frozen, the new encoder is never asked to agree with
     # the old agents (the demo's tuples hold only the newcomer), and grasp's UR10 generated from
-    # Baxter's action came out 4-5x worse (docs/results/new-agent.md)
+    # Baxter's action came out 5-7x worse (docs/results/new-agent.md)
     shared: str = "finetune"
 
 
