@@ -49,4 +49,15 @@ $A dataset filter datasets/grasp-panda.zarr $(for o in cuboid_30 cuboid_33 cuboi
 $A transfer checkpoints/report/grasp/blended-s0 --demo "$W/grasp-panda-train.zarr" --new-agent panda --steps 1000 --out "$W/panda" --overwrite -q
 ev "$W/panda" datasets/grasp-panda.zarr panda
 ev "$W/panda" datasets/grasp.zarr panda-old
+# the three robots in one store (the default grasp collection again, now with durations, + the
+# Panda's), so that the Panda's rollouts share tuples with the others'; the Panda joins from its
+# training objects, and its generated actions are executed on the held-out ones
+[ -d "$W/grasp.zarr" ] || $A collect grasp --seed 0 --out "$W/grasp.zarr" -q
+$A dataset merge "$W/grasp.zarr" datasets/grasp-panda.zarr --out "$W/grasp3.zarr" --overwrite
+$A dataset filter "$W/grasp3.zarr" $(for o in cuboid_30 cuboid_33 cuboid_39 cuboid_42 cuboid_70 cuboid_85 cuboid_115 cuboid_130 cylinder_35 cylinder_80 cross_40 cross_90; do echo --objects $o; done) --out "$W/grasp3-train.zarr" --overwrite
+$A transfer checkpoints/report/grasp/blended-s0 --demo "$W/grasp3-train.zarr" --new-agent panda --steps 1000 --out "$W/panda3" --overwrite -q
+for from in ur10 baxter object+effect; do
+  $A execute "$W/panda3" --agent panda --from $from --dataset "$W/grasp3.zarr" --out "$R/panda-execute/from-$from" -q
+done
+$A execute "$W/panda3" --agent ur10 --from panda --dataset "$W/grasp3.zarr" --out "$R/panda-execute/ur10-from-panda" -q
 .venv/bin/python scripts/new_agent_table.py "$R"

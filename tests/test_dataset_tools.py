@@ -21,7 +21,7 @@ OBJECTS = [("box", "train"), ("ball", "train"), ("cyl", "test")]
 AGENTS = {"ur10": 2, "baxter": 3}
 
 
-def build(path: Path, seed: int = 0, n: int = 24, T: int = T, noise: float = 0.01) -> Path:
+def build(path: Path, seed: int = 0, n: int = 24, T: int = T, noise: float = 0.01, agent_params: dict | None = None) -> Path:
     """A collect-like store: 2 agents, 3 objects, 2 outcomes, a per-row seed; row i's content is a
     function of (seed, i) only, so that two builds with one seed hold the same rollouts."""
     agents = {a: {"dof": d, "joints": [f"{a}{k}" for k in range(d)], "lower": [-1.0] * d, "upper": [1.0] * d,
@@ -29,7 +29,7 @@ def build(path: Path, seed: int = 0, n: int = 24, T: int = T, noise: float = 0.0
     manifest = {
         "scenario": "toy", "seed": seed, "T": T, "image_size": [H, W], "pybullet_version": "x",
         "config": {"agents": list(AGENTS), "objects": [{"name": o, "size": 1, "split": s} for o, s in OBJECTS],
-                   "rollouts_per_object": 4, "noise": noise},
+                   "rollouts_per_object": 4, "noise": noise, **({"agent_params": agent_params} if agent_params else {})},
         "agents": agents,
         "objects": [{"name": o, "params": {"size": 1}, "split": s} for o, s in OBJECTS],
         "actions": ["push"], "outcomes": ["moved", "fell"],
@@ -161,6 +161,14 @@ def test_merge_refuses_duplicates_and_mismatches(toy: Path, tmp_path: Path, caps
     assert "manifest T differs" in refused(capsys, "dataset", "merge", toy, build(tmp_path / "t.zarr", T=5), "--out", tmp_path / "x")
     assert "config differs in noise" in refused(capsys, "dataset", "merge", toy, build(tmp_path / "n.zarr", noise=0.5), "--out", tmp_path / "x")
     assert not (tmp_path / "x").exists()
+    # per-agent settings ([agent_params.NAME]): stores may bring other agents' own; the merge holds
+    # them all, and one agent with two settings is refused
+    a = build(tmp_path / "pa.zarr", agent_params={"ur10": {"h": 1.0}})
+    b = build(tmp_path / "pb.zarr", seed=1, agent_params={"baxter": {"h": 2.0}})
+    assert affcli(capsys, "dataset", "merge", a, b, "--out", tmp_path / "pab.zarr")[0] == 0
+    assert DatasetStore.open(tmp_path / "pab.zarr").manifest["config"]["agent_params"] == {"ur10": {"h": 1.0}, "baxter": {"h": 2.0}}
+    clash = build(tmp_path / "pc.zarr", seed=2, agent_params={"ur10": {"h": 5.0}})
+    assert "[agent_params.ur10] differs" in refused(capsys, "dataset", "merge", a, clash, "--out", tmp_path / "x")
 
 
 def test_split_by_object_and_by_row(toy: Path, tmp_path: Path, capsys) -> None:

@@ -28,6 +28,9 @@ from affcli.errors import InputError, StoreError
 # Scenario-config keys that `affcli collect` options change (--objects, --agents, -k, --directions):
 # stores that differ only there are parts of one experiment.
 COLLECT_FILTERS = ("objects", "agents", "rollouts_per_object", "directions")
+# per-agent config tables ([agent_params.NAME], grasp): stores of different agents may bring their
+# own; an agent both stores have must have the same entry. The merged config holds their union
+PER_AGENT = ("agent_params",)
 # Manifest keys compared apart (tables, config) or allowed to differ (the run's seed, its pybullet build).
 NOT_COMPARED = {*OWNED_KEYS, "config", "agents", "objects", "seed", "pybullet_version", "derivation"}
 
@@ -56,6 +59,10 @@ def merge_stores(paths: list[Path], out: Path, dedupe: bool = False, overwrite: 
     dropped = _drop_duplicates(parts, names, dedupe)
 
     manifest = with_tables(first.manifest, objects, agents)
+    for key in PER_AGENT:  # every source's entries (mismatch checked that shared agents agree)
+        union = {n: e for store in stores for n, e in ((store.manifest.get("config") or {}).get(key) or {}).items()}
+        if union:
+            manifest["config"][key] = union
     seeds = [s.manifest["seed"] for s in stores]
     manifest["seed"] = seeds[0] if all(s == seeds[0] for s in seeds) else seeds  # each row keeps its own seed
     arrays = {}
@@ -75,9 +82,14 @@ def mismatch(a: DatasetStore, b: DatasetStore) -> str | None:
         if ma.get(key) != mb.get(key):
             return f"manifest {key} differs ({mb.get(key)!r} vs {ma.get(key)!r})"
     ca, cb = ma.get("config") or {}, mb.get("config") or {}
-    differ = sorted(k for k in set(ca) | set(cb) if k not in COLLECT_FILTERS and ca.get(k) != cb.get(k))
+    differ = sorted(k for k in set(ca) | set(cb) if k not in COLLECT_FILTERS + PER_AGENT and ca.get(k) != cb.get(k))
     if differ:
-        return f"the scenario config differs in {', '.join(differ)} (only objects, agents, rollouts_per_object and directions may)"
+        return f"the scenario config differs in {', '.join(differ)} (only objects, agents, rollouts_per_object, directions and other agents' agent_params may)"
+    for key in PER_AGENT:
+        ta, tb = ca.get(key) or {}, cb.get(key) or {}
+        clash = sorted(n for n in set(ta) & set(tb) if ta[n] != tb[n])
+        if clash:
+            return f"the scenario config's [{key}.{clash[0]}] differs"
     for name in set(ma["agents"]) & set(mb["agents"]):
         ea = {k: v for k, v in ma["agents"][name].items() if k != "actions"}
         eb = {k: v for k, v in mb["agents"][name].items() if k != "actions"}
