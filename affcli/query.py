@@ -16,7 +16,6 @@ nearest or min-pool resize): `given_from_files(..., object_method=DepthMethod(..
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -144,6 +143,8 @@ class Predictor:
         self.std_maps = {c: StdMap.from_json(v) for c, v in rec.calibration.items()}
         self.names = self.channels.names
         self.agent_cols = agent_columns(self.names)
+        # trained on a store with real durations: every trajectory it generates comes with one
+        self.timed = self.kind == BLENDED and self.channels.timed
 
     # -- validation -----------------------------------------------------------------------------------
     def _check_given(self, given: dict) -> dict:
@@ -262,9 +263,9 @@ class Predictor:
 
     def duration(self, channel: str, mean: float, std: float) -> tuple[float, float]:
         """A duration head's normalised log-duration (mean, std) -> (seconds, std in seconds)."""
-        mu = float(self.norm.denorm(duration_key(channel), np.array([mean]))[0])
+        seconds = float(self.norm.seconds(channel, np.array([mean]))[0])
         sigma = float(self.norm.denorm_std(duration_key(channel), np.array([std]))[0])
-        return math.exp(mu), math.exp(mu) * sigma
+        return seconds, seconds * sigma
 
     def feasibility_many(self, givens: list[dict], agent: str, actions: list[np.ndarray] | None = None,
                          thresholds: dict[str, float] | None = None) -> list[Feasibility]:

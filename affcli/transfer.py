@@ -26,10 +26,10 @@ from affcli import checkpoint
 from affcli.data.sources import DataSource
 from affcli.data.tuples import load_rollouts
 from affcli.errors import ConfigError, InputError
-from affcli.lock import writer_lock
-from affcli.model.kinds import BLENDED
 from affcli.data.normalize import Normalizer, duration_key
+from affcli.lock import writer_lock
 from affcli.model.config import Channels
+from affcli.model.kinds import BLENDED
 from affcli.run_record import RunRecord
 from affcli.train import build_session, check_run_dir, fit, make_run_dir
 
@@ -123,11 +123,8 @@ def _with_new_agent(rec: RunRecord, demo, run: TransferRun) -> tuple[Channels, N
                          f"({', '.join(a for a, _ in rec.channels.agents)}); continue it without --new-agent")
     if name not in demo.agents or not (demo.agent == demo.agents.index(name)).any():
         raise InputError(f"--new-agent {name}: demo {run.demo} has no rollouts of {name!r} (it has {', '.join(demo.agents)})")
-    demo_channels = Channels.from_manifest(demo.manifest)
-    if (demo_channels.image_size, demo_channels.effect_dim, demo_channels.T) != (rec.channels.image_size, rec.channels.effect_dim, rec.channels.T):
-        raise InputError(f"demo {run.demo}: images {demo_channels.image_size}, effect dim {demo_channels.effect_dim}, T {demo_channels.T} "
-                         f"differ from the checkpoint's {rec.channels.image_size}, {rec.channels.effect_dim}, {rec.channels.T}")
-    channels = replace(rec.channels, agents=(*rec.channels.agents, (name, dict(demo_channels.agents)[name])))
+    # the demo's image size, effect and T are checked with every source's when the run is built (data/sampler.py)
+    channels = replace(rec.channels, agents=(*rec.channels.agents, (name, dict(Channels.from_manifest(demo.manifest).agents)[name])))
     fitted = Normalizer.fit(demo, np.flatnonzero(demo.agent == demo.agents.index(name)))
     keys = [k for k in (name, duration_key(name)) if k in fitted.mean and (k == name or channels.timed)]
     norm = Normalizer({**rec.norm.mean, **{k: fitted.mean[k] for k in keys}}, {**rec.norm.std, **{k: fitted.std[k] for k in keys}})

@@ -10,6 +10,8 @@ A=.venv/bin/affcli
 W=${WORK:-checkpoints/new-agent}
 R=docs/results/new-agent
 mkdir -p "$W" "$R"
+# grasp's training objects (every one but the held-out cuboid_36 and cuboid_100), as filter options
+TRAIN_OBJECTS=$(for o in cuboid_30 cuboid_33 cuboid_39 cuboid_42 cuboid_70 cuboid_85 cuboid_115 cuboid_130 cylinder_35 cylinder_80 cross_40 cross_90; do echo --objects $o; done)
 ev() { $A eval "$1" --dataset "$2" --split test --obs 5 --json --out "$W/eval-$3" > "$R/eval-$3.json"; }
 # the parent: UR10 only (the same rows of the same store as the full model, Baxter's left out)
 $A dataset filter datasets/grasp.zarr --agents ur10 --out "$W/grasp-ur10.zarr" --overwrite
@@ -45,7 +47,7 @@ done
 # the Panda joins the default grasp model (its rollouts of the training objects only; fine-tuned
 # with replay of the model's own data, the default)
 [ -d datasets/grasp-panda.zarr ] || $A collect grasp --config examples/new-robot/grasp-panda.toml --seed 0 --out datasets/grasp-panda.zarr -q
-$A dataset filter datasets/grasp-panda.zarr $(for o in cuboid_30 cuboid_33 cuboid_39 cuboid_42 cuboid_70 cuboid_85 cuboid_115 cuboid_130 cylinder_35 cylinder_80 cross_40 cross_90; do echo --objects $o; done) --out "$W/grasp-panda-train.zarr" --overwrite
+$A dataset filter datasets/grasp-panda.zarr $TRAIN_OBJECTS --out "$W/grasp-panda-train.zarr" --overwrite
 $A transfer checkpoints/report/grasp/blended-s0 --demo "$W/grasp-panda-train.zarr" --new-agent panda --steps 1000 --out "$W/panda" --overwrite -q
 ev "$W/panda" datasets/grasp-panda.zarr panda
 ev "$W/panda" datasets/grasp.zarr panda-old
@@ -54,7 +56,7 @@ ev "$W/panda" datasets/grasp.zarr panda-old
 # training objects, and its generated actions are executed on the held-out ones
 [ -d "$W/grasp.zarr" ] || $A collect grasp --seed 0 --out "$W/grasp.zarr" -q
 $A dataset merge "$W/grasp.zarr" datasets/grasp-panda.zarr --out "$W/grasp3.zarr" --overwrite
-$A dataset filter "$W/grasp3.zarr" $(for o in cuboid_30 cuboid_33 cuboid_39 cuboid_42 cuboid_70 cuboid_85 cuboid_115 cuboid_130 cylinder_35 cylinder_80 cross_40 cross_90; do echo --objects $o; done) --out "$W/grasp3-train.zarr" --overwrite
+$A dataset filter "$W/grasp3.zarr" $TRAIN_OBJECTS --out "$W/grasp3-train.zarr" --overwrite
 $A transfer checkpoints/report/grasp/blended-s0 --demo "$W/grasp3-train.zarr" --new-agent panda --steps 1000 --out "$W/panda3" --overwrite -q
 for from in ur10 baxter object+effect; do
   $A execute "$W/panda3" --agent panda --from $from --dataset "$W/grasp3.zarr" --out "$R/panda-execute/from-$from" -q

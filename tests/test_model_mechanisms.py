@@ -141,7 +141,7 @@ def test_a_timed_batch_carries_each_channels_own_rollout_duration_and_nan_for_a_
     rows = np.flatnonzero(ro.train_mask())
     s = Sampler([(build_tuples(ro, rows), 1.0)], timed, norm)
     b = s.fixed(0, ["object"], np.random.default_rng(0), 3)
-    seconds = {c: np.exp(norm.denorm(duration_key(c), b.duration[c].numpy()[:, None])[:, 0]) for c in ("effect", "ur10")}
+    seconds = {c: norm.seconds(c, b.duration[c].numpy()) for c in ("effect", "ur10")}
     for c in seconds:  # every sample's duration is that of a training rollout of its tuple
         assert (np.abs(seconds[c][:, None] - ro.duration[rows][None]).min(axis=1) < 1e-4).all()
     # normalised log-seconds, fitted on the rows the normaliser is given (_norm: all of them)
@@ -182,7 +182,6 @@ def test_duration_heads_exist_only_for_a_timed_store_and_their_loss_skips_unknow
 def test_a_duration_head_learns_a_duration_that_the_effect_tells():
     """Durations that follow the effect's amplitude: given the effect alone, the head's
     prediction has less than half the error of the mean duration (the mechanism, without a collection)."""
-    from affcli.data.normalize import duration_key
     from affcli.model.cnmp import BlendedCNMP
     from affcli.model.config import ModelConfig
 
@@ -209,7 +208,6 @@ def test_a_duration_head_learns_a_duration_that_the_effect_tells():
     with torch.no_grad():
         latent = model.encode(b.image, b.obs_t, b.obs_y, b.obs_mask, b.weights)
         mean, _ = model.decode_durations(latent, ["effect"])["effect"]
-    seconds = lambda x: np.exp(norm.denorm(duration_key("effect"), x.numpy()[:, None])[:, 0])  # noqa: E731
-    pred, true = seconds(mean), seconds(b.duration["effect"])
+    pred, true = norm.seconds("effect", mean.numpy()), norm.seconds("effect", b.duration["effect"].numpy())
     err = np.sqrt(np.mean((pred - true) ** 2))
     assert err < 0.5 * true.std()  # the mean duration's error is true.std() (measured: 0.20 x)

@@ -33,18 +33,17 @@ class Normalizer:
             mean[name] = x.mean(axis=0).astype(np.float32)
             std[name] = np.maximum(x.std(axis=0), STD_FLOOR).astype(np.float32)
 
+        # durations in log seconds: they are positive and vary by factors
+        log_d = None if ro.duration is None else np.log(ro.duration)
         put("object", ro.depth[rows].reshape(-1, 1))
         put("effect", ro.effect[rows].reshape(-1, ro.effect.shape[-1]))
+        if log_d is not None:
+            put(duration_key("effect"), log_d[rows, None])
         for code, a in enumerate(ro.agents):
             own = rows[ro.agent[rows] == code]
             if own.size:
                 put(a, ro.joints[a][own].reshape(-1, ro.joints[a].shape[-1]))
-        if ro.duration is not None:  # log seconds: durations are positive and vary by factors
-            log_d = np.log(ro.duration)
-            put(duration_key("effect"), log_d[rows, None])
-            for code, a in enumerate(ro.agents):
-                own = rows[ro.agent[rows] == code]
-                if own.size:
+                if log_d is not None:
                     put(duration_key(a), log_d[own, None])
         return cls(mean, std)
 
@@ -57,6 +56,11 @@ class Normalizer:
 
     def denorm_std(self, channel: str, s: np.ndarray) -> np.ndarray:
         return (s * self.std[channel]).astype(np.float32)
+
+    def seconds(self, channel: str, x: np.ndarray) -> np.ndarray:
+        """Normalised log-durations (n,) of a trajectory channel -> seconds (n,)."""
+        log_d = self.denorm(duration_key(channel), np.asarray(x, np.float32)[:, None])[:, 0]
+        return np.exp(log_d.astype(np.float64))
 
     def to_json(self) -> dict:
         return {c: {"mean": self.mean[c].tolist(), "std": self.std[c].tolist()} for c in self.mean}

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from affcli.data.normalize import Normalizer, duration_key
+from affcli.data.normalize import Normalizer
 from affcli.data.sampler import Sampler
 from affcli.data.tuples import TupleSet
 from affcli.model.batch import Batch
@@ -90,25 +90,32 @@ def predict_batch(model: torch.nn.Module, batch: Batch) -> dict[str, tuple[torch
     return model.predict(batch)
 
 
-def duration_errors(model: torch.nn.Module, batch: Batch, channels: Channels, norm: Normalizer,
-                    rows: np.ndarray | None = None) -> dict[str, dict[str, float]]:
-    """A timed model (Channels.timed) on a batch with durations: per trajectory channel, over the
-    samples that have it (and are among `rows`), the RMS error of the predicted duration in seconds
-    and the median relative error |predicted / true - 1|. {} for a model without duration heads."""
+def predict_with_durations(model: torch.nn.Module, batch: Batch) -> tuple[dict, dict[str, torch.Tensor]]:
+    """(predict_batch's output, the predicted normalised log-duration (B,) of every trajectory
+    channel) from one encoding of the batch; no durations for a model without duration heads (a
+    fixed-length model, a baseline) or a batch without them."""
     if batch.duration is None or getattr(model, "durations", None) is None:
-        return {}
+        return predict_batch(model, batch), {}
     image, image_of = batch.encoder_images()
     latent = model.encode(image, batch.obs_t, batch.obs_y, batch.obs_mask, batch.weights, image_of)
+    durations = {c: mean for c, (mean, _) in model.decode_durations(latent, list(model.channels.traj)).items()}
+    return model.decode(latent, batch.tgt_t, model.names), durations
+
+
+def duration_errors(durations: dict[str, torch.Tensor], batch: Batch, channels: Channels, norm: Normalizer,
+                    rows: np.ndarray | None = None) -> dict[str, dict[str, float]]:
+    """Per trajectory channel of `durations` (predict_with_durations), over the samples that have it
+    and a recorded duration (and are among `rows`): the RMS error of the predicted duration in
+    seconds and the median relative error |predicted / true - 1|."""
     out = {}
-    for c, (mean, _) in model.decode_durations(latent, list(channels.traj)).items():
+    for c, mean in durations.items():
         true = batch.duration[c].cpu().numpy()
         mask = batch.present[:, channels.names.index(c)].bool().cpu().numpy() & np.isfinite(true)
         if rows is not None:
             mask = mask & rows
         if not mask.any():
             continue
-        seconds = lambda x: np.exp(norm.denorm(duration_key(c), x[mask, None])[:, 0].astype(np.float64))  # noqa: E731
-        pred_s, true_s = seconds(mean.cpu().numpy()), seconds(true)
+        pred_s, true_s = norm.seconds(c, mean.cpu().numpy()[mask]), norm.seconds(c, true[mask])
         out[c] = {"rms_s": float(np.sqrt(np.mean((pred_s - true_s) ** 2))),
                   "median_rel": float(np.median(np.abs(pred_s / true_s - 1)))}
     return out

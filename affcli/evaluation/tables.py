@@ -28,7 +28,7 @@ import torch
 from affcli import checkpoint
 from affcli.data.sources import DataSource, source_tuples
 from affcli.errors import InputError
-from affcli.evaluation.evaluator import EVAL_OBS, Evaluator, duration_errors, predict_batch, rms_errors
+from affcli.evaluation.evaluator import EVAL_OBS, Evaluator, duration_errors, predict_batch, predict_with_durations, rms_errors
 from affcli.evaluation.loading import EvalSession, load_for_eval
 from affcli.io import atomic_write_text, output_dir
 
@@ -82,26 +82,25 @@ class EvalResult:
         return out
 
 
-def generation_errors(table: dict) -> dict[str, float]:
-    """Per channel: the mean RMS over the configurations that do not give it (pure generation;
-    the error of a given channel is mostly how well the model reads its own input)."""
+def _generating(table: dict) -> dict[str, list[dict]]:
+    """Per channel, its entries of the configurations that do not give it (pure generation; the
+    error of a given channel is mostly how well the model reads its own input)."""
     out = {}
     for channel in dict.fromkeys(c for row in table.values() for c in row):  # table order, not a set's hash order
-        vals = [row[channel]["mean"] for cfg, row in table.items() if channel in row and channel not in cfg.split("+")]
-        if vals:
-            out[channel] = float(np.mean(vals))
+        entries = [row[channel] for cfg, row in table.items() if channel in row and channel not in cfg.split("+")]
+        if entries:
+            out[channel] = entries
     return out
+
+
+def generation_errors(table: dict) -> dict[str, float]:
+    """Per channel: the mean RMS over the configurations that do not give it."""
+    return {c: float(np.mean([e["mean"] for e in entries])) for c, entries in _generating(table).items()}
 
 
 def duration_generation(table: dict) -> dict[str, dict[str, float]]:
-    """Per channel: the mean of each duration error over the configurations that do not give the
-    channel (as generation_errors does for the trajectories)."""
-    out = {}
-    for channel in dict.fromkeys(c for row in table.values() for c in row):
-        rows = [row[channel] for cfg, row in table.items() if channel in row and channel not in cfg.split("+")]
-        if rows:
-            out[channel] = {k: float(np.mean([r[k] for r in rows])) for k in rows[0]}
-    return out
+    """Per channel: the mean of each duration error over the configurations that do not give it."""
+    return {c: {k: float(np.mean([e[k] for e in entries])) for k in entries[0]} for c, entries in _generating(table).items()}
 
 
 def _eval_set(s: EvalSession, split: str, dataset: Path | None, seed: int | None) -> tuple[Evaluator, str]:
@@ -172,14 +171,14 @@ def evaluate_target(target: EvalTarget, draws: int = DRAWS, configs: list[tuple[
         cols = [names.index(c) for c in given]
         for d in range(draws):
             batch = target.batch(given, draw=d)
-            pred = predict_batch(s.model, batch.to(s.device))
+            pred, durations = predict_with_durations(s.model, batch.to(s.device))
             has_given = batch.present[:, cols].bool().all(dim=1).numpy()
             for g, code in groups.items():
                 rows = has_given & (True if code is None else tuple_outcome[batch.tuples] == code)
                 if rows.any():
                     for ch, v in rms_errors(pred, batch, ev.channels, ev.norm, rows).items():
                         acc[g].setdefault(config_name(given), {}).setdefault(ch, []).append((v, int(rows.sum())))
-                    for ch, v in duration_errors(s.model, batch.to(s.device), ev.channels, ev.norm, rows).items():
+                    for ch, v in duration_errors(durations, batch, ev.channels, ev.norm, rows).items():
                         dur[g].setdefault(config_name(given), {}).setdefault(ch, []).append(v)
     tables = {g: {cfg: {ch: {"mean": float(np.mean([v for v, _ in vals])), "std": float(np.std([v for v, _ in vals])),
                              "n": vals[0][1]} for ch, vals in row.items()} for cfg, row in t.items()} for g, t in acc.items()}

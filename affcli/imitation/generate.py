@@ -155,10 +155,8 @@ def generate(predictor, givens: list[dict], cfg: dict, limits=None, duration: st
     mean and std, the mean brought within the joint limits (reported), and its playback duration
     (`duration`: ImitateConfig.duration). `limits`: (lower, upper, names) as `joint_limits()` gives
     them (the default)."""
-    from affcli.model.kinds import BLENDED
-
     lower, upper, names = joint_limits() if limits is None else limits
-    timed = predictor.channels.timed and predictor.kind == BLENDED
+    timed = predictor.timed
     if duration == "model" and not timed:
         raise InputError(f"--duration model: checkpoint {predictor.path} does not predict durations (it was trained "
                          "on a store without them, or is a baseline); use --duration rest")

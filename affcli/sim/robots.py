@@ -77,7 +77,6 @@ _BAXTER_LEFT_TUCKED = {"left_s0": -0.6, "left_s1": -1.0, "left_e0": 0.0, "left_e
 _KUKA_ARM = tuple(f"lbr_a{i}" for i in range(1, 8))
 _XARM_ARM = tuple(f"joint{i}" for i in range(1, 8))
 _PANDA_ARM = tuple(f"panda_joint{i}" for i in range(1, 8))
-PANDA_HOME = (0.0, -0.11, 0.0, -2.273, 0.0, 2.163, 0.785)  # TCP 0.3 m above the work area, pointing down
 
 _ROBOTIQ_CLOSED = 0.8
 _ROBOTIQ = GripperSpec(
@@ -180,7 +179,7 @@ def _registry() -> dict[str, AgentSpec]:
             ),
             base_xyz=(-0.5, 0.0, 0.0),
             base_yaw=0.0,
-            home=PANDA_HOME,
+            home=(0.0, -0.11, 0.0, -2.273, 0.0, 2.163, 0.785),  # TCP 0.3 m above the work area, pointing down
         ),
     }
 
