@@ -92,3 +92,44 @@ def test_the_panda_grasps_what_its_hand_spans_with_bounded_forces(tmp_path):
         across = 2 * params["radius"] if params["shape"] == "cylinder" else max(params["size"][:2])
         assert lifted[i] == (across <= 0.0805), (ro.manifest["objects"][code]["name"], across, lifted[i])
     assert ro.extras["max_contact_force"].max() < 80.0 and ro.extras["table_penetration"].max() < 0.002
+
+
+def test_the_panda_pushes_objects_as_their_shape_says(tmp_path):
+    """The Panda in roll (examples/new-robot/roll-panda.toml: roll with the Panda alone, its push
+    measured with scripts/hand_geometry.py), one rollout per object and direction: what rolls is what
+    the object's shape says (the same rule as the KUKA's and the UR10's pushes, tests/test_roll.py),
+    with the forces and table penetration within roll's documented bounds; and the example is the
+    default roll.toml but for its agent list and its push."""
+    import tomllib
+
+    from affcli.data.tuples import load_rollouts
+    from affcli.sim.scenarios import _DIR
+
+    from conftest import REPO
+
+    path = REPO / "examples" / "new-robot" / "roll-panda.toml"
+    example, default = tomllib.loads(path.read_text()), tomllib.loads((_DIR / "roll.toml").read_text())
+    assert {k: v for k, v in example.items() if k not in ("agents", "actions")} == \
+           {k: v for k, v in default.items() if k not in ("agents", "actions")}
+    assert example["agents"] == ["panda"] and [a["agent"] for a in example["actions"].values()] == ["panda"]
+    out = tmp_path / "panda-roll.zarr"
+    run_cli("collect", "roll", "--config", str(path), "-k", "1", "--objects", "sphere", "--objects", "cylinder_lying_across",
+            "--objects", "cuboid", "--out", str(out), "-q", check_rc=0)
+    ro = load_rollouts(out)
+    assert ro.agents == ["panda"] and len(ro.outcome) == 9
+    rolled = ro.outcome == ro.manifest["outcomes"].index("rolled")
+    for i, code in enumerate(ro.object):
+        direction = ro.manifest["directions"][int(ro.extras["direction"][i, 0])]
+        expected = direction in ro.manifest["objects"][code]["params"]["rolling"]
+        assert rolled[i] == expected, (ro.manifest["objects"][code]["name"], direction)
+    assert ro.extras["max_contact_force"].max() < 40.0 and ro.extras["table_penetration"].max() < 0.003
+    # the Panda's store merges with a default one: its push joins the action table and the config's
+    # [actions.*], and every row keeps its action
+    default = tmp_path / "default-roll.zarr"
+    run_cli("collect", "roll", "-k", "1", "--objects", "sphere", "--directions", "left", "--out", str(default), "-q", check_rc=0)
+    merged = tmp_path / "roll3.zarr"
+    run_cli("dataset", "merge", str(default), str(out), "--out", str(merged), check_rc=0)
+    both = load_rollouts(merged)
+    assert both.agents == ["kuka", "ur10", "panda"] and set(both.manifest["config"]["actions"]) == set(both.manifest["actions"])
+    acted = {(both.agents[a], both.manifest["actions"][c]) for a, c in zip(both.agent, both.action)}
+    assert acted == {("kuka", "push"), ("ur10", "push_fingers"), ("ur10", "push_palm"), ("panda", "push_panda")}

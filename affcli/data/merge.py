@@ -1,9 +1,10 @@
 """`affcli dataset merge`: the rows of several stores of one scenario in one new store.
 
 Stores merge when they are the same experiment: the same scenario, schema (T, image size, effect,
-tables of actions and outcomes, tuple keys, recorded action channel, arrays) and scenario config,
-except for what `affcli collect` filters (objects, agents, rollouts per object, roll's directions).
-Anything else is refused with the first difference named. The object and agent tables of the merged
+outcome table, tuple keys, recorded action channel, arrays) and scenario config,
+except for what `affcli collect` filters (objects, agents, rollouts per object, roll's directions) and
+the per-agent tables a new robot brings (grasp's [agent_params.NAME], roll's [actions.NAME]). Anything
+else is refused with the first difference named. The object, agent and action tables of the merged
 store are the union of the sources' in order of first appearance, and every code is remapped to it;
 an agent one source lacks gets zero (padding) rows there, as in a collected store.
 
@@ -28,11 +29,14 @@ from affcli.errors import InputError, StoreError
 # Scenario-config keys that `affcli collect` options change (--objects, --agents, -k, --directions):
 # stores that differ only there are parts of one experiment.
 COLLECT_FILTERS = ("objects", "agents", "rollouts_per_object", "directions")
-# per-agent config tables ([agent_params.NAME], grasp): stores of different agents may bring their
-# own; an agent both stores have must have the same entry. The merged config holds their union
-PER_AGENT = ("agent_params",)
+# config tables of named entries that belong to agents (grasp's [agent_params.AGENT], roll's
+# [actions.ACTION], each with its `agent`): stores of different agents may bring their own; an entry
+# both stores have must be the same. The merged config holds their union
+PER_AGENT = ("agent_params", "actions")
 # Manifest keys compared apart (tables, config) or allowed to differ (the run's seed, its pybullet build).
-NOT_COMPARED = {*OWNED_KEYS, "config", "agents", "objects", "seed", "pybullet_version", "derivation"}
+NOT_COMPARED = {*OWNED_KEYS, "config", "agents", "objects", "actions", "seed", "pybullet_version", "derivation"}
+# the code arrays whose tables the merge unites and remaps: array -> manifest table
+TABLES = {"object": "objects", "agent": "agents", "action": "actions"}
 
 
 def merge_stores(paths: list[Path], out: Path, dedupe: bool = False, overwrite: bool = False) -> tuple[DatasetStore, int]:
@@ -48,17 +52,16 @@ def merge_stores(paths: list[Path], out: Path, dedupe: bool = False, overwrite: 
         reason = mismatch(first, other)
         if reason:
             raise StoreError(f"cannot merge {other.path} with {first.path}: {reason}")
-    objects, agents = _union_tables(stores)
-    names = {"object": [o["name"] for o in objects], "agent": list(agents)}
+    objects, agents, actions = _union_tables(stores)
+    names = {"object": [o["name"] for o in objects], "agent": list(agents), "action": actions}
     parts = []
     for store in stores:
-        m = store.manifest
-        source = {"object": [o["name"] for o in m["objects"]], "agent": list(m["agents"])}
-        codes = {k: np.array([names[k].index(n) for n in source[k]], np.int64) for k in names}
+        codes = {k: np.array([names[k].index(n) for n in _names(store.manifest[table])], np.int64) for k, table in TABLES.items()}
         parts.append(Part(store, np.arange(store.committed), codes))
     dropped = _drop_duplicates(parts, names, dedupe)
 
     manifest = with_tables(first.manifest, objects, agents)
+    manifest["actions"] = actions
     for key in PER_AGENT:  # every source's entries (mismatch checked that shared agents agree)
         union = {n: e for store in stores for n, e in ((store.manifest.get("config") or {}).get(key) or {}).items()}
         if union:
@@ -112,13 +115,19 @@ def mismatch(a: DatasetStore, b: DatasetStore) -> str | None:
     return None
 
 
-def _union_tables(stores: list[DatasetStore]) -> tuple[list[dict], dict[str, dict]]:
-    """(objects, agents) of all stores, in order of first appearance; an agent's actions united."""
+def _names(table) -> list[str]:
+    """The entry names of a manifest table, in code order (objects: dicts; agents: a dict; actions: names)."""
+    return [e["name"] if isinstance(e, dict) else e for e in table]
+
+
+def _union_tables(stores: list[DatasetStore]) -> tuple[list[dict], dict[str, dict], list[str]]:
+    """(objects, agents, actions) of all stores, in order of first appearance; an agent's actions united."""
     objects: list[dict] = []
     agents: dict[str, dict] = {}
-    actions = stores[0].manifest["actions"]
+    actions: list[str] = []
     for store in stores:
         m = store.manifest
+        actions += [a for a in m["actions"] if a not in actions]
         objects += [o for o in m["objects"] if o["name"] not in {p["name"] for p in objects}]
         for name, entry in m["agents"].items():
             if name not in agents:
@@ -126,7 +135,7 @@ def _union_tables(stores: list[DatasetStore]) -> tuple[list[dict], dict[str, dic
             elif "actions" in entry:
                 both = set(agents[name].get("actions", [])) | set(entry["actions"])
                 agents[name]["actions"] = sorted(both, key=actions.index)
-    return objects, agents
+    return objects, agents, actions
 
 
 def _drop_duplicates(parts: list[Part], names: dict[str, list[str]], dedupe: bool) -> int:

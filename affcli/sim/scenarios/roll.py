@@ -15,7 +15,8 @@ box after it settles, what a depth image or a pose estimate gives), keeping the 
 clearance` above the table, so that every hand meets a round object at or below its centre whatever
 its size. A hand that meets it above the centre presses it onto the table and holds it: it slides
 instead of rolling, and the actions would disagree. `kuka` has one action, `ur10` two with clearly
-different joint trajectories.
+different joint trajectories; `push_panda` is the new robot's (examples/new-robot/roll-panda.toml; in
+no default agent list).
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ from affcli.sim.scenarios.pushing import (POSES, approach, centre_height, checke
                                           heading_of, push_height, recorded_rollout, tilted)
 
 OUTCOMES = ["not_rolled", "rolled"]
-ACTIONS = ["push", "push_fingers", "push_palm"]
+ACTIONS = ["push", "push_fingers", "push_palm", "push_panda"]
 EFFECT = {"name": "object_displacement", "units": "m", "dim": 3}
 # every direction of the scenario, in a fixed order: the `direction` extra is an index into this list
 # whatever subset a run collects (so demo stores and training stores agree on the codes)
