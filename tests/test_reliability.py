@@ -249,3 +249,33 @@ def test_query_inputs_are_bounded_and_typed(tmp_path):
     np.save(tmp_path / "neg.npy", -np.ones((8, 8)))
     with pytest.raises(InputError, match="negative depth"):
         read_image(tmp_path / "neg.npy")
+
+
+def test_transfer_resume_refuses_another_parent(small_insert, tiny, tmp_path):
+    """A transfer run continued with --resume must come from the checkpoint given: another parent
+    (or the same run at another step) is one line, exit 2, and the run is left as it was."""
+    a, b, out = tmp_path / "a", tmp_path / "b", tmp_path / "t"
+    run_cli("train", str(small_insert), "--out", str(a), "--config", str(tiny), "--steps", "5", "-q", check_rc=0)
+    run_cli("train", str(small_insert), "--out", str(b), "--config", str(tiny), "--steps", "5", "--seed", "1", "-q", check_rc=0)
+    run_cli("transfer", str(a), "--demo", str(small_insert), "--steps", "3", "--out", str(out), "-q", check_rc=0)
+    before = _tree(out)
+    proc = run_cli("transfer", str(b), "--demo", str(small_insert), "--steps", "6", "--out", str(out), "--resume", "-q")
+    assert proc.returncode == 2 and "was transferred from" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+    assert _tree(out) == before
+
+
+def test_report_runs_of_other_steps_are_resumed_or_refused(small_insert, tiny, tmp_path):
+    """`affcli report` finds its runs by name: one an earlier, shorter report left is trained on to the
+    steps asked (not silently reused at its own), and one of more steps is refused, not cut short."""
+    from affcli.errors import InputError
+    from affcli.report.plan import ReportPlan
+    from affcli.report.runs import ensure_run
+
+    runs = tmp_path / "runs"
+    plan = ReportPlan(scenario="insert", dataset=small_insert, runs=runs, out=tmp_path / "out", config=tiny, steps=4)
+    ensure_run(plan, "blended-s0")
+    assert sorted(p.name for p in (runs / "blended-s0").glob("ckpt-*")) == ["ckpt-00000004"]
+    longer = ensure_run(ReportPlan(scenario="insert", dataset=small_insert, runs=runs, out=tmp_path / "out", config=tiny, steps=8), "blended-s0")
+    assert (runs / "blended-s0" / "ckpt-00000008").is_dir() and json.loads((longer / "meta.json").read_text())["train"]["steps"] == 8
+    with pytest.raises(InputError, match="holds a run of 8 steps"):
+        ensure_run(plan, "blended-s0")

@@ -39,14 +39,20 @@ def store_complete(path: Path) -> bool:
 
 def finished(run_dir: Path, steps: int | None = None) -> Path | None:
     """The final checkpoint of a run that reached `steps` (default: its own configured steps); an
-    index (knn) is finished once saved. None when the run is missing or unfinished."""
+    index (knn) is finished once saved. None when the run is missing or unfinished (a run configured
+    for fewer steps is unfinished: resumed, it continues to `steps`). A run configured for more steps
+    than `steps` is not this run, and it is not the report's to cut short or delete: InputError."""
     try:
         ck = checkpoint.load(run_dir, newest=True)
     except InputError:
         return None
+    if ck.record.model_kind == KNN:
+        return checkpoint.resolve(run_dir)
     target = ck.record.train.steps if steps is None else steps
-    done = ck.step >= target or ck.record.model_kind == KNN
-    return checkpoint.resolve(run_dir) if done else None  # the run's best checkpoint, when it has one
+    if ck.record.train.steps > target:
+        raise InputError(f"{run_dir} holds a run of {ck.record.train.steps} steps, and this report asks for {target}: "
+                         "give the report another --runs folder, or remove that run")
+    return checkpoint.resolve(run_dir) if ck.step >= target else None  # the run's best checkpoint, when it has one
 
 
 def ensure_dataset(plan: ReportPlan) -> Path:
@@ -65,15 +71,15 @@ def ensure_run(plan: ReportPlan, name: str, kind: str = BLENDED, seed: int = 0,
     """Train (or resume, or just find) one run; returns its final checkpoint."""
     mcfg, tcfg = load_config_file(plan.config)
     tcfg.seed = seed
-    if (steps or plan.steps) is not None:
-        tcfg.steps = steps or plan.steps
+    tcfg.steps = _steps(plan, steps)
     out = plan.runs / name
-    done = finished(out)
+    done = finished(out, tcfg.steps)  # a run of fewer steps (an earlier, shorter report) resumes to them
     if done is not None:
         return done
     say(f"training {out}")
     train(TrainRun(plan.dataset, out, mcfg, tcfg, resume=True, kind=kind,
-                   baseline=baseline or BaselineConfig(), objects=objects, threads=plan.threads or None), progress=False)
+                   baseline=baseline or BaselineConfig(), objects=objects, threads=plan.threads or None), progress=False,
+          steps_override=tcfg.steps)
     return checkpoint.resolve(out)  # its best checkpoint, when it has one
 
 
@@ -98,7 +104,7 @@ def ensure_runs(plan: ReportPlan, jobs: list[RunJob]) -> list[Path]:
     # a Ray worker's folder is not this one: every path it gets is absolute
     remote_plan = replace(plan, dataset=plan.dataset.resolve(), runs=plan.runs.resolve(), out=plan.out.resolve(),
                           config=plan.config.resolve() if plan.config else None, threads=plan.threads or 1)
-    found = {job.name: finished(plan.runs / job.name) for job in jobs}  # None: to train (or resume)
+    found = {job.name: finished(plan.runs / job.name, _steps(plan, job.steps)) for job in jobs}  # None: to train (or resume)
     todo = [job for job in jobs if found[job.name] is None]
     for job in todo:
         say(f"training {plan.runs / job.name} (a Ray task)")
@@ -106,6 +112,11 @@ def ensure_runs(plan: ReportPlan, jobs: list[RunJob]) -> list[Path]:
         found.update(zip((j.name for j in todo),
                          ordered_map(ray, _ensure_job, ((remote_plan, j) for j in todo), in_flight=cluster_cpus(ray))))
     return [found[job.name] for job in jobs]
+
+
+def _steps(plan: ReportPlan, steps: int | None) -> int:
+    """The steps a run of the report trains for: its own (`steps`), the report's --steps, or the config's."""
+    return steps or plan.steps or load_config_file(plan.config)[1].steps
 
 
 def _ensure_job(plan: ReportPlan, job: RunJob) -> Path:

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from affcli import paper
 from affcli.report.plan import ReportPlan
-from affcli.report.runs import ensure_run, finished, say, store_complete
+from affcli.report.runs import ensure_run, say, store_complete
 
 
 def transfer_experiment(plan: ReportPlan, main_run: Path, ro) -> list[dict]:
@@ -16,7 +16,6 @@ def transfer_experiment(plan: ReportPlan, main_run: Path, ro) -> list[dict]:
     from affcli.analysis.transfer_table import DEMO_AGENT, DEMO_DIRECTION, Setting, evaluate_setting
     from affcli.collect import CollectConfig, collect
     from affcli.data.tuples import select_objects
-    from affcli.transfer import TransferRun, transfer
 
     trained = {o["name"] for o in ro.manifest["objects"] if o.get("split", "train") == "train"}
     rows = []
@@ -32,13 +31,29 @@ def transfer_experiment(plan: ReportPlan, main_run: Path, ro) -> list[dict]:
             say(f"collecting {demo_store}")
             collect(CollectConfig(plan.scenario, demo_store, plan.seed, objects=[demo], agents=[DEMO_AGENT],
                                   rollouts_per_object=plan.rollouts_per_object, overrides={"directions": [DEMO_DIRECTION]}), progress=False)
-        out = plan.runs / f"{before.parent.name}-then-{demo}"
-        after = finished(out, plan.transfer_steps)
-        if after is None:
-            say(f"transfer {out}")
-            after = transfer(TransferRun(before, demo_store, steps=plan.transfer_steps, out=out, resume=True), progress=False)
+        after = _transfer_run(plan, before, demo_store, plan.runs / f"{before.parent.name}-then-{demo}")
         rows.append(evaluate_setting(before, after, ro, setting))
     return rows
+
+
+def _transfer_run(plan: ReportPlan, before: Path, demo_store: Path, out: Path) -> Path:
+    """The transfer from `before` on `demo_store` for plan.transfer_steps: found when finished, else
+    resumed; made again when `out` holds one from another parent checkpoint or for other steps (an
+    earlier report's, whose initial run has since trained on, or with other --transfer-steps)."""
+    from affcli import checkpoint
+    from affcli.errors import InputError
+    from affcli.transfer import TransferRun, parent_ref, transfer
+
+    try:
+        old = checkpoint.load(out, newest=True)
+    except InputError:
+        old = None
+    same = old is not None and old.record.parent == parent_ref(checkpoint.load(before)) and old.record.train.steps == plan.transfer_steps
+    if same and old.step >= plan.transfer_steps:
+        return checkpoint.resolve(out)
+    stale = old is not None and not same
+    say(f"transfer {out}" + (" (again: the run there came from another checkpoint or ran other steps)" if stale else ""))
+    return transfer(TransferRun(before, demo_store, steps=plan.transfer_steps, out=out, resume=same, overwrite=stale), progress=False)
 
 
 def transfer_md(rows: list[dict]) -> list[str]:
