@@ -279,3 +279,23 @@ def test_report_runs_of_other_steps_are_resumed_or_refused(small_insert, tiny, t
     assert (runs / "blended-s0" / "ckpt-00000008").is_dir() and json.loads((longer / "meta.json").read_text())["train"]["steps"] == 8
     with pytest.raises(InputError, match="holds a run of 8 steps"):
         ensure_run(plan, "blended-s0")
+
+
+def test_report_transfer_is_made_again_when_its_parent_has_trained_on(small_insert, tiny, tmp_path):
+    """roll's Table III transfers are found by name too: one made from an initial run that has since
+    trained on (a longer report) is made again from the new checkpoint, not resumed from the old one."""
+    from affcli import checkpoint
+    from affcli.report.plan import ReportPlan
+    from affcli.report.runs import ensure_run
+    from affcli.report.scenarios.roll_transfer import _transfer_run
+
+    runs = tmp_path / "runs"
+    plan = lambda steps: ReportPlan(scenario="insert", dataset=small_insert, runs=runs, out=tmp_path / "out",  # noqa: E731
+                                    config=tiny, steps=steps, transfer_steps=3)
+    out = runs / "init-then-demo"
+    first = _transfer_run(plan(4), ensure_run(plan(4), "init"), small_insert, out)
+    made = (first / "meta.json").stat().st_mtime
+    assert _transfer_run(plan(4), ensure_run(plan(4), "init"), small_insert, out) == first
+    assert (first / "meta.json").stat().st_mtime == made  # found, not trained again
+    again = _transfer_run(plan(8), ensure_run(plan(8), "init"), small_insert, out)
+    assert checkpoint.load(again).record.parent["step"] == 8 and checkpoint.load(again).step == 3
