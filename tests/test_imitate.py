@@ -292,3 +292,33 @@ def test_real_durations_are_recorded_predicted_and_played(move_run, tmp_path):
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "does not predict durations" in proc.stderr
     proc = run_cli("imitate", "-c", str(run), "--demo", str(demos), "--duration", "sometimes")
     assert proc.returncode == 2 and "--duration must be one of" in proc.stderr
+
+
+def test_execute_plays_a_timed_models_predicted_duration(move_run, tmp_path):
+    """`affcli execute` with a model that predicts durations plays each generated action over its
+    predicted duration (recorded per result), and a scenario's `execute` plays exactly the duration
+    it is given (one effect sample per control tick), or its own when given none."""
+    from affcli.data.tuples import load_rollouts
+    from affcli.sim import scenarios
+    from affcli.sim.control import CONTROL_HZ, AgentFactory
+    from affcli.sim.world import World
+
+    robot, demos, run = move_run
+    queries = tmp_path / "queries.zarr"  # the tiny store has no held-out rows: give it some
+    run_cli("dataset", "split", str(robot), "--by", "row", "--test-fraction", "0.5", "--out", str(queries), check_rc=0)
+    res = json.loads(run_cli("execute", str(run), "--agent", "xarm7", "--from", "object+effect", "--dataset", str(queries),
+                             "--limit", "2", "--json", "-q", check_rc=0).stdout)
+    assert len(res["results"]) == 2 and all(3.0 < r["duration"] < 10.0 for r in res["results"])
+    ro = load_rollouts(robot)
+    mod, cfg = scenarios.module("move"), ro.manifest["config"]
+    action = ro.joints["xarm7"][0].astype(float)
+    with World() as world:
+        agents = AgentFactory(world)
+        lengths = []
+        for duration in (4.0, None):
+            world.reset()
+            item = {"agent": "xarm7", "action": "push", "object": int(ro.object[0]), "rep": 0, **mod.item_extras({k: v[0] for k, v in ro.extras.items()})}
+            lengths.append(len(mod.execute(world, cfg, item, np.random.default_rng(0), agents.load, action, duration).effect))
+            agents.release()
+    assert lengths[0] == round(4.0 * CONTROL_HZ)
+    assert lengths[1] == round(mod.playback_duration(action, cfg) * CONTROL_HZ)

@@ -81,6 +81,7 @@ def execute(ec: ExecuteConfig, progress=None) -> Outcome:
     preds = predictor.predict_many([q.given for q in queries], want=[ec.agent])
     res = [p[ec.agent] for p in preds]
     actions = [r.mean for r in res]
+    durations = [r.duration for r in res]  # s, a timed model's prediction; None: the scenario's own
     picked: list[int | None] = [None] * len(res)
     if ec.pick:  # an ambiguous answer becomes one picked alternative (affcli/pick.py)
         from affcli.pick import candidates, pick
@@ -89,14 +90,14 @@ def execute(ec: ExecuteConfig, progress=None) -> Outcome:
         for k, r in enumerate(res):
             if r.ambiguous:
                 chosen = pick(predictor, queries[k].given, ec.agent, ro, rows, ec.obs)
-                actions[k], picked[k] = chosen.result.mean, chosen.row
+                actions[k], durations[k], picked[k] = chosen.result.mean, chosen.result.duration, chosen.row
     stds = [r.mean_std_norm if predictor.model.has_std else None for r in res]
     feasible = [None] * len(res)
     if "object" in ec.given:  # beforehand: does the model predict the agent can cause the effect at all?
         feasible = [f.feasible for f in predictor.feasibility_many([q.given for q in queries], ec.agent, actions,
                                                                   _feasibility_thresholds(predictor))]
     results = execute_queries(ro, queries, actions, ec.agent, stds, [r.ambiguous for r in res],
-                              np.asarray(rec.norm.std[ec.agent]), picked, feasible, progress)
+                              np.asarray(rec.norm.std[ec.agent]), picked, feasible, progress, durations)
     given = {"effect": "the effect", "object+effect": "the object image + the effect"}.get(ec.source, f"the object image + {ec.source}'s action")
     if ec.pick:
         given += " (--pick: an action flagged ambiguous replaced by one picked alternative)"

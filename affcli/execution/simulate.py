@@ -33,6 +33,7 @@ class Executed:
     final_error: float  # norm of the final effect sample's difference (m or N)
     picked: int | None = None  # --pick: the row of the recorded action the executed one was picked by
     feasible: bool | None = None  # the model's prediction beforehand that the action causes the requested effect
+    duration: float | None = None  # s it was played over: a timed model's prediction (None: the scenario's own)
 
     @property
     def success(self) -> bool:
@@ -64,8 +65,10 @@ def limits(manifest: dict, agent: str) -> tuple[np.ndarray, np.ndarray, list[str
 
 def execute_queries(ro, queries: list[Query], actions: list[np.ndarray], agent: str, stds: list[float | None],
                     ambiguous: list[bool], scale: np.ndarray, picked: list[int | None], feasible: list[bool | None],
-                    progress=None) -> list[Executed]:
-    """Execute each generated action (T, dof) of `agent` from its query's start state."""
+                    progress=None, durations: list[float | None] | None = None) -> list[Executed]:
+    """Execute each generated action (T, dof) of `agent` from its query's start state, over its
+    `durations` entry (s: a timed model's prediction) or, where None, the scenario's own."""
+    durations = durations or [None] * len(actions)
     from affcli.sim import scenarios
     from affcli.sim.control import AgentFactory
     from affcli.sim.world import World
@@ -85,13 +88,13 @@ def execute_queries(ro, queries: list[Query], actions: list[np.ndarray], agent: 
             item = {"agent": agent, "action": name, "object": q.object, "rep": 0,
                     **(mod.item_extras(extras) if hasattr(mod, "item_extras") else {})}
             world.reset()
-            rollout = mod.execute(world, cfg, item, np.random.default_rng(q.seed), agents.load, played)
+            rollout = mod.execute(world, cfg, item, np.random.default_rng(q.seed), agents.load, played, durations[k])
             agents.release()
             effect = resample(rollout.effect, T)
             out.append(Executed(q.row, objects[q.object], q.source_agent, q.source_outcome, q.expected, q.expected_share, name,
                                 stds[k], ambiguous[k], clip, outcomes[rollout.outcome],
                                 float(np.sqrt(np.mean((effect - q.effect) ** 2))), float(np.linalg.norm(effect[-1] - q.effect[-1])),
-                                picked[k], feasible[k]))
+                                picked[k], feasible[k], durations[k]))
             if progress is not None:
                 progress(k + 1, len(queries))
     finally:

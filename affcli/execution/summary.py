@@ -61,7 +61,7 @@ def markdown(o: Outcome) -> str:
              "show (what it can do there). Effect error: RMS of the executed effect against the "
              f"source rollout's ({o.effect_units}). Predicted feasible: beforehand, the model's effect of the generated action "
              "on the object is within its feasibility threshold of the requested one; right: that prediction agrees with "
-             "whether the executed action caused the requested (the source's) outcome.", "",
+             "whether the executed action caused the requested (the source's) outcome." + _timing(o), "",
              "| object | expected | n | success | outcomes | effect RMS (median) | predicted feasible | feasibility right | flagged ambiguous | clipped |",
              "|---|---|---|---|---|---|---|---|---|---|"]
     for t in o.table():
@@ -71,6 +71,15 @@ def markdown(o: Outcome) -> str:
                      f"{outs} | {t['effect_rms_median']:.3g} | {_of(t['feasible'], t['judged'])} | {_of(t['feasibility_right'], t['judged'])} | "
                      f"{t['ambiguous']} | {t['clipped']} |")
     return "\n".join(lines) + "\n"
+
+
+def _timing(o: Outcome) -> str:
+    """What the actions were played over: the timed model's predicted durations, or the scenario's own."""
+    played = [r.duration for r in o.results if r.duration is not None]
+    if not played:
+        return " Each action was played over the scenario's own duration (the script's; move's read off the action)."
+    return (f" Each action was played over the model's predicted duration (median {np.median(played):.2f} s, "
+            f"{min(played):.2f}–{max(played):.2f} s).")
 
 
 def _of(k: int, n: int) -> str:

@@ -8,10 +8,12 @@ loads an AgentSpec into the world). Optional: `EXTRAS` {name: per-row shape} of 
 `TUPLE_BY` (the keys that form one affordance tuple, default object and outcome) and
 `manifest_entries(cfg) -> dict` (extra manifest tables, e.g. roll's direction names).
 
-Executing a given action (affcli/execution/): `execute(world, cfg, item, rng, agents, action) -> Rollout`
-rebuilds the start state of `item` from `rng` (a stored rollout's own seed gives its start exactly:
-`run` draws the start first), plays `action` ((T, dof) of item's agent on normalised time) instead of
-the script, guarded like the script, and measures it as `run` does. `item_extras(extras) -> dict`
+Executing a given action (affcli/execution/): `execute(world, cfg, item, rng, agents, action, duration=None)
+-> Rollout` rebuilds the start state of `item` from `rng` (a stored rollout's own seed gives its start
+exactly: `run` draws the start first), plays `action` ((T, dof) of item's agent on normalised time)
+instead of the script, over `duration` s (a timed model's prediction) or, when None, over the
+scenario's own (the script's, or move's read off the action), guarded like the script, and measures
+it as `run` does. `item_extras(extras) -> dict`
 (optional) reads the plan item's further keys back from a stored row.
 """
 

@@ -89,7 +89,8 @@ class _Scene:
         p = self.p = world.p
         self.world, self.cfg = world, cfg
         obj = cfg["objects"][item["object"]]
-        self.m, n, self.rod = m, n, rod = cfg["motion"], cfg["noise"], cfg["rod"]
+        self.m, n, self.rod = cfg["motion"], cfg["noise"], cfg["rod"]
+        rod = self.rod
         self.xy = xy = rng.uniform(-n["xy"], n["xy"], size=2)
         self.yaw = float(rng.uniform(-n["yaw"], n["yaw"]))
         plate = create_object(world, obj, [xy[0], xy[1], 0.0])
@@ -169,12 +170,13 @@ def run(world, cfg: dict, item: dict, rng: np.random.Generator, agents) -> Rollo
     return sc.measured()
 
 
-def execute(world, cfg: dict, item: dict, rng: np.random.Generator, agents, action: np.ndarray) -> Rollout:
+def execute(world, cfg: dict, item: dict, rng: np.random.Generator, agents, action: np.ndarray,
+            duration: float | None = None) -> Rollout:
     """Play `action` ((T, dof) of the UR10 on normalised time: the descent and the hold, as recorded)
     from the start state of `item` drawn from `rng` (a stored rollout's seed rebuilds it): the arm
     first goes in joint space to the action's first sample over [motion] approach s (the approach is
-    not part of the recorded action), then plays it over descend + hold s with the script's force
-    guard; measured as `run` measures."""
+    not part of the recorded action), then plays it over descend + hold s (or `duration` s: a timed
+    model's predicted duration) with the script's force guard; measured as `run` measures."""
     sc = _Scene(world, cfg, item, rng, agents)
     m, agent = sc.m, sc.agent
     # rest to rest (a cosine profile), as the scripted approach: the sensor is zeroed at its end, and
@@ -183,5 +185,5 @@ def execute(world, cfg: dict, item: dict, rng: np.random.Generator, agents, acti
     q0, q1 = np.asarray(agent.q_plan, dtype=float), np.asarray(action[0, :-1], dtype=float)
     agent.run(q0 + s * (q1 - q0), None, m["approach"])
     sc.start_recording()
-    agent.replay(action, m["descend"] + m["hold"], guard=sc.guard)
+    agent.replay(action, m["descend"] + m["hold"] if duration is None else duration, guard=sc.guard)
     return sc.measured()

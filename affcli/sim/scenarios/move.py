@@ -273,15 +273,17 @@ def item_extras(extras: dict) -> dict:
     return {"split": int(np.asarray(extras["split"]).ravel()[0])}
 
 
-def execute(world, cfg: dict, item: dict, rng: np.random.Generator, agents, action: np.ndarray) -> Rollout:
-    """Play `action` ((T, 8) of the xArm on normalised time, over its `playback_duration`) from the
+def execute(world, cfg: dict, item: dict, rng: np.random.Generator, agents, action: np.ndarray,
+            duration: float | None = None) -> Rollout:
+    """Play `action` ((T, 8) of the xArm on normalised time, over its `playback_duration`, or `duration`
+    s: a timed model's predicted duration) from the
     start state and target of `item` drawn from `rng` (a stored rollout's seed rebuilds both), instead
     of the scripted push or strike; measured as `run` measures."""
     obj = cfg["objects"][item["object"]]
     pos, yaw, heading, distance = sample_task(cfg, rng, obj)
     body, start, depth, d, target = _scene(world, cfg, obj, pos, yaw, heading, distance)
     rec, played, measured = recorded_rollout(agents, "xarm7", body, start,
-                                             lambda agent: agent.replay(action, playback_duration(action, cfg)))
+                                             lambda agent: agent.replay(action, playback_duration(action, cfg) if duration is None else duration))
     return _measured(cfg, item, [*pos, yaw], depth, target, rec, played, measured)
 
 

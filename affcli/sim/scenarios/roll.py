@@ -179,20 +179,22 @@ def item_extras(extras: dict) -> dict:
     return {"direction": DIRECTIONS[int(np.asarray(extras["direction"]).ravel()[0])]}
 
 
-def duration(cfg: dict, item: dict) -> float:
+def scripted_duration(cfg: dict, item: dict) -> float:
     """s, the scripted rollout of `item`'s action: [motion] ready (actions with a ready pose), approach,
     descend, push and wait (what `run` plays, so the time base of a recorded action)."""
     m, act = cfg["motion"], cfg["actions"][item["action"]]
     return ("ready" in act) * m["ready"] + m["approach"] + m["descend"] + m["push"] + m["wait"]
 
 
-def execute(world, cfg: dict, item: dict, rng: np.random.Generator, agents, action: np.ndarray) -> Rollout:
-    """Play `action` ((T, dof) of item's agent on normalised time, over `duration(cfg, item)`) from
+def execute(world, cfg: dict, item: dict, rng: np.random.Generator, agents, action: np.ndarray,
+            duration: float | None = None) -> Rollout:
+    """Play `action` ((T, dof) of item's agent on normalised time, over `scripted_duration(cfg, item)`,
+    or `duration` s: a timed model's predicted duration) from
     the start state of `item` drawn from `rng` (a stored rollout's seed rebuilds its start), instead of
     the scripted push; measured as `run` measures."""
     obj, pose, body, depth, start = _start(world, cfg, item, rng)
     rec, played, measured = recorded_rollout(agents, item["agent"], body, start,
-                                             lambda agent: agent.replay(action, duration(cfg, item)))
+                                             lambda agent: agent.replay(action, scripted_duration(cfg, item) if duration is None else duration))
     return _measured(cfg, item, pose, depth, rec, played, measured)
 
 
