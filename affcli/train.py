@@ -373,7 +373,10 @@ def _progress(enabled: bool, start: int, total: int):
 # What a run folder holds (written by fit/save_session/checkpoint.save): only these may be deleted
 # by --overwrite; a folder with anything else in it is not ours to empty.
 RUN_ENTRIES = ("metrics.jsonl", "latents", checkpoint.LATEST, "ckpt-*", ".ckpt-*.tmp-*", ".metrics.jsonl.tmp",
-               f".{checkpoint.LATEST}.tmp-*", checkpoint.BEST, f".{checkpoint.BEST}.tmp-*", f".{checkpoint.BEST}.old-*")
+               f".{checkpoint.LATEST}.tmp-*", checkpoint.BEST, f".{checkpoint.BEST}.tmp-*", f".{checkpoint.BEST}.old-*",
+               # the results `affcli report` caches beside a run, each keyed by the checkpoint's step (so a
+               # resumed run recomputes them): report/runs.py, report/execution.py, report/scenarios/move.py
+               "eval-test-*.json", "execution-*.json", "imitation-*.json")
 
 
 def foreign_entries(out: Path) -> list[str]:

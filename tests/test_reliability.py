@@ -275,6 +275,7 @@ def test_report_runs_of_other_steps_are_resumed_or_refused(small_insert, tiny, t
     plan = ReportPlan(scenario="insert", dataset=small_insert, runs=runs, out=tmp_path / "out", config=tiny, steps=4)
     ensure_run(plan, "blended-s0")
     assert sorted(p.name for p in (runs / "blended-s0").glob("ckpt-*")) == ["ckpt-00000004"]
+    (runs / "blended-s0" / "execution-ur10-from-effect.json").write_text("{}")  # a report's cache beside the run
     longer = ensure_run(ReportPlan(scenario="insert", dataset=small_insert, runs=runs, out=tmp_path / "out", config=tiny, steps=8), "blended-s0")
     assert (runs / "blended-s0" / "ckpt-00000008").is_dir() and json.loads((longer / "meta.json").read_text())["train"]["steps"] == 8
     with pytest.raises(InputError, match="holds a run of 8 steps"):
