@@ -25,12 +25,15 @@ import torch
 from affcli import checkpoint
 from affcli.data.depth_image import DepthMethod, prepare
 from affcli.data.normalize import duration_key
+from affcli.ensemble import is_ensemble, load_ensemble, loaded_model
 from affcli.errors import InputError
 from affcli.model.std_map import IDENTITY, StdMap
 from affcli.io import MAX_T, as_observation, atomic_write_text, check_finite, output_dir, write_image_png, write_npy
 from affcli.model.batch import Batch
 from affcli.model.blend import agent_columns, blend_weights
-from affcli.model.kinds import BLENDED, build_model
+from affcli.model.ensemble import EnsembleModel
+from affcli.model.kinds import BLENDED
+from affcli.run_record import RunRecord
 
 
 @dataclass
@@ -128,14 +131,16 @@ class Predictor:
     """Any model kind: ours (with its std, ambiguity flag and modes) or a baseline (the concatenation
     model, or nearest-neighbour retrieval, whose std is zero and which has no flag)."""
 
-    def __init__(self, ckpt: checkpoint.Checkpoint):
-        rec = ckpt.record
+    def __init__(self, record: RunRecord, model: torch.nn.Module, path: Path):
+        """`model`: the record's model with its weights (affcli.ensemble.loaded_model), or the
+        EnsembleModel of an ensemble folder (`path`), whose record is its first member's with the
+        ensemble's own thresholds and calibration (affcli/ensemble.py)."""
+        rec = record
         self.channels, self.norm = rec.channels, rec.norm
+        self.ensemble = isinstance(model, EnsembleModel)
         self.kind = rec.model_kind
-        self.model = build_model(rec.model_kind, rec.channels, rec.model, rec.baseline, rec.knn_size)
-        checkpoint.load_weights(self.model, ckpt)
-        self.model.eval()
-        self.path = ckpt.path
+        self.model = model
+        self.path = Path(path)
         self.record = rec
         self.thresholds: dict[str, float] = dict(rec.ambiguity)
         # the std map per channel fitted on the validation rows (the identity where the run has none):
@@ -144,7 +149,7 @@ class Predictor:
         self.names = self.channels.names
         self.agent_cols = agent_columns(self.names)
         # trained on a store with real durations: every trajectory it generates comes with one
-        self.timed = self.kind == BLENDED and self.channels.timed
+        self.timed = self.channels.timed and (self.kind == BLENDED or (self.ensemble and self.model.timed))
 
     # -- validation -----------------------------------------------------------------------------------
     def _check_given(self, given: dict) -> dict:
@@ -223,16 +228,17 @@ class Predictor:
             if "object" in g:
                 image[b, 0] = torch.from_numpy(self.norm.norm("object", g["object"][..., None])[..., 0])
         grid = torch.linspace(0.0, 1.0, int(T)).view(1, -1, 1).expand(B, -1, -1) if T > 1 else torch.ones(B, 1, 1)
-        if self.kind == BLENDED:
+        if self.kind == BLENDED and not self.ensemble:
             latent = self.model.encode(image, obs_t, obs_y, obs_mask, torch.from_numpy(w))
             modes = self.model.decode_modes(latent, {c: grid for c in self.channels.traj}, want)
             pred = {c: m.point() for c, m in modes.items()}
             durations = self.model.decode_durations(latent, want)  # {} for a fixed-length model
-        else:  # a baseline reads the same inputs as a batch (targets: the grid; no target values)
+        else:  # a baseline or an ensemble reads the same inputs as a batch (targets: the grid; no target values)
             targets = {c: torch.zeros(B, grid.shape[1], d) for c, d in self.channels.traj.items()}
             batch = Batch(image, obs_t, obs_y, obs_mask, {c: grid for c in self.channels.traj}, targets,
                           torch.ones(B, len(self.names)), torch.from_numpy(w))
-            modes, pred, durations = {}, self.model.predict(batch, want), {}
+            modes, pred = {}, self.model.predict(batch, want)
+            durations = self.model.predict_durations(batch, want) if self.timed else {}
         results = []
         for b, g in enumerate(checked):
             outputs = {}
@@ -289,8 +295,12 @@ class Predictor:
 
 
 def load(path: str | Path | None = None, root: Path = Path("checkpoints")) -> Predictor:
-    """A predictor from a checkpoint or run folder; None = the newest run under `root`."""
-    return Predictor(checkpoint.load(Path(path) if path is not None else checkpoint.newest_run(root)))
+    """A predictor from a checkpoint, run or ensemble folder; None = the newest run under `root`."""
+    if is_ensemble(path):
+        ens = load_ensemble(Path(path))
+        return Predictor(ens.record, ens.model(), ens.path)
+    ck = checkpoint.load(Path(path) if path is not None else checkpoint.newest_run(root))
+    return Predictor(ck.record, loaded_model(ck), ck.path)
 
 
 def given_from_files(p: Predictor, object_path: Path | None, effect_path: Path | None, agent_paths: dict[str, Path],

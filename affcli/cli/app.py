@@ -9,6 +9,7 @@ import typer
 from affcli import __version__
 from affcli.cli import collect as collect_cmd
 from affcli.cli import dataset as dataset_cmd
+from affcli.cli import ensemble as ensemble_cmd
 from affcli.cli import eval as eval_cmd
 from affcli.cli import execute as execute_cmd
 from affcli.cli import imitate as imitate_cmd
@@ -46,6 +47,7 @@ app.command("transfer", help=transfer_cmd.HELP)(transfer_cmd.transfer)
 app.command("imitate", help=imitate_cmd.HELP)(imitate_cmd.imitate)
 app.command("execute", help=execute_cmd.HELP)(execute_cmd.execute)
 app.command("eval", help=eval_cmd.HELP)(eval_cmd.eval_)
+app.command("ensemble", help=ensemble_cmd.HELP)(ensemble_cmd.ensemble)
 app.command("report", help=report_cmd.HELP)(report_cmd.report)
 app.add_typer(dataset_cmd.app, name="dataset", help="Inspect, validate, plot, merge, filter, split, migrate and import dataset stores.")
 

@@ -27,9 +27,10 @@ def eval_(
 
     from affcli import checkpoint as ck
     from affcli.analysis.eval_outputs import run_eval
+    from affcli.ensemble import is_ensemble
     from affcli.evaluation.tables import result_markdown
 
-    run = ck.resolve(checkpoint).parent
+    run = checkpoint if is_ensemble(checkpoint) else ck.resolve(checkpoint).parent
     out = out or Path("reports") / run.name
     plots = [p.split("+") for p in plot_given] if plot_given else None
     res, files = run_eval(checkpoint, out, split, dataset, draws, plots, seed, obs)

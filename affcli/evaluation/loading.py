@@ -14,7 +14,7 @@ from affcli.data.sources import source_tuples
 from affcli.errors import ConfigError
 from affcli.evaluation.evaluator import Evaluator
 from affcli.model.config import TrainConfig
-from affcli.model.kinds import build_model
+from affcli.ensemble import is_ensemble, load_ensemble, loaded_model
 from affcli.run_record import RunRecord
 
 
@@ -46,13 +46,17 @@ def run_evaluator(record: RunRecord, cache: dict, strict: bool = True) -> Evalua
 
 
 def load_for_eval(path: Path) -> EvalSession:
+    """A checkpoint, run or ensemble folder (affcli/ensemble.py: evaluated on its first member's sets
+    and draws, so that it compares with that member)."""
+    if is_ensemble(path):
+        ens = load_ensemble(Path(path))
+        device = pick_device(ens.record.train)
+        return EvalSession(ens.path, ens.record, ens.model().to(device), run_evaluator(ens.record, {}, strict=False), device)
     ck = checkpoint.load(path)
     rec = ck.record
     device = pick_device(rec.train)
     evaluator = run_evaluator(rec, {}, strict=False)
     torch.manual_seed(rec.train.seed)  # as training does before building the model
-    model = build_model(rec.model_kind, rec.channels, rec.model, rec.baseline, rec.knn_size)
-    checkpoint.load_weights(model, ck)
+    model = loaded_model(ck)
     model.to(device)
-    model.eval()
     return EvalSession(ck.path, rec, model, evaluator, device)

@@ -25,12 +25,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from affcli import checkpoint
 from affcli.data.sources import DataSource, source_tuples
 from affcli.errors import InputError
 from affcli.evaluation.evaluator import EVAL_OBS, Evaluator, duration_errors, predict_batch, predict_with_durations, rms_errors
 from affcli.evaluation.loading import EvalSession, load_for_eval
 from affcli.io import atomic_write_text, output_dir
+from affcli.model.ensemble import model_label
 
 DRAWS = 5
 
@@ -157,7 +157,7 @@ def evaluate(path: Path, split: str = "test", dataset: Path | None = None, draws
 def evaluate_target(target: EvalTarget, draws: int = DRAWS, configs: list[tuple[str, ...]] | None = None) -> EvalResult:
     if draws < 1:
         raise InputError(f"--draws must be ≥ 1, got {draws}")
-    s, ev, name, split, dataset, path = target.session, target.evaluator, target.set_name, target.split, target.dataset, target.path
+    s, ev, name, split, dataset = target.session, target.evaluator, target.set_name, target.split, target.dataset
     names = s.model.names
     ts = ev.tuples(name)
     outcomes = ts.rollouts.manifest["outcomes"]
@@ -184,7 +184,7 @@ def evaluate_target(target: EvalTarget, draws: int = DRAWS, configs: list[tuple[
                              "n": vals[0][1]} for ch, vals in row.items()} for cfg, row in t.items()} for g, t in acc.items()}
     units = {"object": "normalised depth", "effect": ev.channels.effect_units or "effect units",
              **{a: "rad" for a, _ in ev.channels.agents}}
-    meta = {"checkpoint": str(checkpoint.resolve(path)), "model": s.record.label, "scenario": s.record.scenario,
+    meta = {"checkpoint": str(s.path), "model": model_label(s.record.label, s.model), "scenario": s.record.scenario,
             "split": split, "dataset": str(dataset or s.record.dataset.path), "draws": draws, "channels": names,
             "units": units, "step": s.record.step, "n_tuples": int(ts.n),
             "obs": min(target.obs, ev.channels.T)}

@@ -29,6 +29,7 @@ from affcli.errors import InputError
 from affcli.execution.config import EFFECT_SOURCES, ExecuteConfig, validate
 from affcli.execution.queries import Query, build_queries, expected_outcome, source_rows
 from affcli.execution.simulate import Executed, execute_queries, nearest_action
+from affcli.model.ensemble import model_label
 from affcli.execution.summary import Outcome, markdown, write_outputs
 
 __all__ = ["EFFECT_SOURCES", "ExecuteConfig", "Executed", "Outcome", "Query", "build_queries", "execute", "expected_outcome",
@@ -101,7 +102,7 @@ def execute(ec: ExecuteConfig, progress=None) -> Outcome:
     given = {"effect": "the effect", "object+effect": "the object image + the effect"}.get(ec.source, f"the object image + {ec.source}'s action")
     if ec.pick:
         given += " (--pick: an action flagged ambiguous replaced by one picked alternative)"
-    out = Outcome(str(predictor.path), rec.label, rec.scenario, str(dataset), ec.agent, given,
+    out = Outcome(str(predictor.path), model_label(rec.label, predictor.model), rec.scenario, str(dataset), ec.agent, given,
                   ro.manifest["effect"].get("units", ""), results)
     out.wall_s = time.perf_counter() - t0
     if ec.out is not None:
