@@ -29,6 +29,7 @@ from affcli.run_record import RunRecord, read_meta, write_meta
 KEEP = 2  # checkpoint folders kept per run (the newest ones)
 LATEST = "latest"
 BEST = "best"  # the checkpoint with the lowest validation error (train.fit); what a run folder means
+ENSEMBLE_FILE = "ensemble.json"  # what makes a folder an ensemble of runs (affcli/ensemble.py)
 
 
 @dataclass
@@ -106,6 +107,9 @@ def resolve(path: Path, newest: bool = False) -> Path:
         if (cand / "meta.json").is_file():
             return cand
     complete = sorted(p for p in path.glob("ckpt-*") if (p / "meta.json").is_file())
+    if not complete and (path / ENSEMBLE_FILE).is_file():
+        raise InputError(f"{path} is an ensemble of runs (affcli ensemble): query, eval, imitate and execute take it, "
+                         "this command takes one run (give one of its members)")
     if not complete:
         raise InputError(f"{path} holds no checkpoint (no ckpt-*/meta.json)")
     return complete[-1]

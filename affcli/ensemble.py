@@ -22,7 +22,7 @@ from affcli.model.ensemble import EnsembleModel
 from affcli.model.kinds import BLENDED, CONCAT, KNN, build_model
 from affcli.run_record import RunRecord
 
-ENSEMBLE_FILE = "ensemble.json"
+ENSEMBLE_FILE = checkpoint.ENSEMBLE_FILE
 LABEL = "ensemble"  # the model label of an ensemble (tables, execution.md)
 
 

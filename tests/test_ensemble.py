@@ -70,7 +70,7 @@ def test_an_ensemble_is_one_checkpoint_for_query_eval_and_execute(members, tmp_p
 
 @pytest.mark.heavy
 def test_bad_ensembles_are_one_line(members, small_grasp, tmp_path):
-    root, _, runs = members
+    root, store, runs = members
     other = tmp_path / "grasp-run"
     run_cli("train", str(small_grasp), "--out", str(other), "--config", str(root / "tiny.toml"), "--steps", "5", "-q", check_rc=0)
     busy = tmp_path / "busy"
@@ -87,3 +87,6 @@ def test_bad_ensembles_are_one_line(members, small_grasp, tmp_path):
     proc = run_cli("ensemble", *map(str, runs), "--out", str(done))
     assert proc.returncode == 2 and "--overwrite" in proc.stderr
     run_cli("ensemble", *map(str, runs), "--out", str(done), "--overwrite", check_rc=0)
+    # a command that takes one run says so
+    proc = run_cli("transfer", str(done), "--demo", str(store), "--steps", "2", "--out", str(tmp_path / "t"))
+    assert proc.returncode == 2 and "is an ensemble of runs" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
