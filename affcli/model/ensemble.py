@@ -49,8 +49,8 @@ class EnsembleModel(nn.Module):
         if not self.timed:
             return {}
         out = []
+        image, image_of = batch.encoder_images()
         for m in self.members:
-            image, image_of = batch.encoder_images()
             latent = m.encode(image, batch.obs_t, batch.obs_y, batch.obs_mask, batch.weights, image_of)
             out.append(m.decode_durations(latent, want))
         return {c: mix([d[c][0] for d in out], [d[c][1] for d in out]) for c in out[0]}
