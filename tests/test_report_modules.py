@@ -91,7 +91,11 @@ def test_move_imitation_section_compares_every_seed_with_retrieval():
     assert section.data["imitation"]["all rollable"] == {"ours": [0.9, 0.92], "refused": [1, 1], "nearest": 0.7}
     [(claim, holds, numbers)] = section.claims
     assert holds and "all rollable: 91 % (nearest 70 %)" in numbers
-    assert any(line.startswith("| all rollable | 91.0 ± 1.0 % | 90 %, 92 % | 1, 1 | 70 % |") for line in section.lines)
+    assert any(line.startswith("| all rollable | 91.0 ± 1.0 % | 90 %, 92 % | 1, 1 | – | 70 % |") for line in section.lines)
+    # with the seeds' ensemble beside them
+    section = imitation_markdown([table(0.9, 0.9), table(0.95, 0.92)], table(0.8, 0.7), Path("demos.zarr"), table(0.97, 0.96))
+    assert section.data["imitation"]["all rollable"]["ensemble"] == 0.96
+    assert any(line.startswith("| all rollable | 91.0 ± 1.0 % | 90 %, 92 % | 1, 1 | 96 % (1) | 70 % |") for line in section.lines)
     [(_, holds, _)] = imitation_markdown([table(0.9, 0.5)], table(0.8, 0.7), Path("d")).claims
     assert not holds  # strikes below 90 %
     [(_, holds, _)] = imitation_markdown([table(0.95, 0.95)], table(0.99, 0.99), Path("d")).claims

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from affcli.ensemble import is_ensemble, load_ensemble
 from affcli.report.context import ReportContext, Section
 
 TARGET = 0.9  # the issue's success target for pushes and strikes alike
@@ -63,6 +64,8 @@ def imitation_table(ckpt_or_store: Path, demos: Path, cache: Path, retrieval: bo
     key = {"source": str(Path(ckpt_or_store).resolve()), "demos": store_hash(demos)}
     if retrieval:
         key["store"] = store_hash(ckpt_or_store)
+    elif is_ensemble(ckpt_or_store):  # its members' checkpoints and steps
+        key["members"] = [[str(ck.path), ck.step] for ck in load_ensemble(Path(ckpt_or_store)).members]
     else:
         from affcli import checkpoint
 
@@ -82,12 +85,19 @@ def imitation_section(ctx: ReportContext) -> Section:
     demos = demo_store(ctx)
     ours = [imitation_table(c, demos, c.parent / "imitation-demos.json") for c in ctx.ours_ckpts]
     nearest = imitation_table(ctx.dataset, demos, ctx.plan.runs / "imitation-nearest.json", retrieval=True)
-    return imitation_markdown(ours, nearest, demos)
+    ensemble = None
+    if len(ctx.ours_ckpts) > 1:  # the seeds as one model (affcli ensemble): no further training
+        from affcli.make_ensemble import make_ensemble
+
+        folder = ctx.plan.runs / "ensemble-of-seeds"
+        make_ensemble(list(ctx.ours_ckpts), folder, overwrite=True)
+        ensemble = imitation_table(folder, demos, ctx.plan.runs / "imitation-ensemble.json")
+    return imitation_markdown(ours, nearest, demos, ensemble)
 
 
-def imitation_markdown(ours: list[list[dict]], nearest: list[dict], demos: Path) -> Section:
+def imitation_markdown(ours: list[list[dict]], nearest: list[dict], demos: Path, ensemble: list[dict] | None = None) -> Section:
     """The section from `affcli imitate --all` tables (imitation.summarize rows): one per seed of
-    ours, and the nearest-rollout baseline's."""
+    ours, the ensemble of the seeds' (when there are several), and the nearest-rollout baseline's."""
     seeds = [{r["object"]: r for r in t} for t in ours]  # per seed: object kind -> its row
     near = {r["object"]: r["success_rate"] for r in nearest}
     lines = ["### Effect-based imitation (the paper's §IV-D)", "",
@@ -96,18 +106,24 @@ def imitation_markdown(ours: list[list[dict]], nearest: list[dict], demos: Path)
              "simulation from the demo's start state. Success: the object ends within 3 cm of the demonstrated position "
              "(refused ambiguous actions count as failures). Retrieval: the recorded action of the training rollout of the "
              "same object with the nearest final displacement (`--nearest-rollout`), executed the same way.", "",
-             "| objects | ours (mean ± std over seeds) | per seed | refused (per seed) | nearest training rollout |",
-             "|---|---|---|---|---|"]
+             "| objects | ours (mean ± std over seeds) | per seed | refused (per seed) | the seeds as one ensemble (refused) | nearest training rollout |",
+             "|---|---|---|---|---|---|"]
+    ens = {r["object"]: r for r in ensemble} if ensemble else {}
     summary = {}
     for row in ours[0]:
         name = row["object"]
         vals = np.array([s[name]["success_rate"] for s in seeds])
         refused = [s[name]["refused"] for s in seeds]
-        summary[name] = {"ours": vals.tolist(), "refused": refused, "nearest": near[name]}
+        summary[name] = {"ours": vals.tolist(), "refused": refused, "nearest": near[name],
+                         **({"ensemble": ens[name]["success_rate"]} if name in ens else {})}
+        together = f"{100 * ens[name]['success_rate']:.0f} % ({ens[name]['refused']})" if name in ens else "–"
         lines.append(f"| {name} | {100 * vals.mean():.1f} ± {100 * vals.std():.1f} % | "
-                     f"{', '.join(f'{100 * v:.0f} %' for v in vals)} | {', '.join(map(str, refused))} | "
+                     f"{', '.join(f'{100 * v:.0f} %' for v in vals)} | {', '.join(map(str, refused))} | {together} | "
                      f"{100 * near[name]:.0f} % |")
     lines.append("")
+    if ens:
+        lines += ["The ensemble: `affcli ensemble` of the seeds' runs (docs/model.md, \"Ensembles\"): the mean of their "
+                  "generated actions, one model for the cost of training every seed.", ""]
     claims = []
     classes = [n for n in ("all non-rollable", "all rollable") if n in summary]
     if classes and "all" in summary:
