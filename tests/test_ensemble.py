@@ -69,10 +69,11 @@ def test_an_ensemble_is_one_checkpoint_for_query_eval_and_execute(members, tmp_p
 
 
 @pytest.mark.heavy
-def test_bad_ensembles_are_one_line(members, small_grasp, tmp_path):
+def test_bad_ensembles_are_one_line(members, tmp_path):
     root, store, runs = members
-    other = tmp_path / "grasp-run"
-    run_cli("train", str(small_grasp), "--out", str(other), "--config", str(root / "tiny.toml"), "--steps", "5", "-q", check_rc=0)
+    other = tmp_path / "subset-run"  # the same store, other training rows
+    run_cli("train", str(store), "--out", str(other), "--config", str(root / "tiny.toml"), "--steps", "2",
+            "--objects", "opening_18", "--objects", "opening_29", "-q", check_rc=0)
     busy = tmp_path / "busy"
     busy.mkdir()
     (busy / "notes.txt").write_text("mine")
