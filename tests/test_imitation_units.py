@@ -93,7 +93,7 @@ def test_generate_executes_the_clipped_mean_and_keeps_the_raw_one(cfg, limits):
     mean = _ramp(6.0, cfg)
     mean[40:45, 0] = upper[0] + 0.3
     r = SimpleNamespace(mean=mean, std=np.full_like(mean, 0.01), mean_std=0.01, mean_std_norm=0.1, threshold=0.5, ambiguous=False)
-    model = SimpleNamespace(timed=False, channels=SimpleNamespace(T=T, action_channel="commanded"), predict_many=lambda givens, want, T: [{AGENT: r} for _ in givens])
+    model = SimpleNamespace(timed=False, channels=SimpleNamespace(T=T, action_channel="commanded"), predict_many=lambda givens, want, weights, T: [{AGENT: r} for _ in givens])
     (g,) = generate(model, [{}], cfg, limits=limits)
     np.testing.assert_array_equal(g.mean, mean)
     assert np.all(g.action[40:45, 0] == upper[0]) and g.clip.samples == 5 and list(g.clip.joints) == [names[0]]

@@ -29,16 +29,19 @@ def imitate(
     as_json: bool = typer.Option(False, "--json", help="Print the results as JSON on stdout."),
     seed: int = typer.Option(0, "--seed", min=0, max=2**32 - 1, help="Seed (prediction and physics are deterministic; it seeds torch)."),
     nearest_rollout: Optional[Path] = typer.Option(None, "--nearest-rollout", help="Instead of the model: replay the recorded action of this robot store's training rollout of the same object with the nearest final displacement (the retrieval baseline)."),
+    weights: Optional[str] = typer.Option(None, "--weights", help="Blending weights of the object image and the effect in the model's query, e.g. object=0.6,effect=0.4 (default: equal)."),
     duration: str = typer.Option("auto", "--duration", help="Playback duration: model (the one the model predicts; a model trained on a store with real durations), rest (read off when the generated arm comes to rest), auto (model where the checkpoint predicts durations, else rest)."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
 ) -> None:
     import json
     import sys
 
+    from affcli.cli.query import parse_weights
     from affcli.imitation import ImitateConfig, imitate as run
 
     ic = ImitateConfig(checkpoint, demo, index, all_, object_, effect, execute, force, threshold / 100.0,
-                       effect_points, video, video_fps, out, export_rate, seed, nearest_rollout, duration)
+                       effect_points, video, video_fps, out, export_rate, seed, nearest_rollout, duration,
+                       parse_weights(weights))
     outcome = _with_progress(run, ic) if all_ and not quiet else run(ic)
     if checkpoint is None and nearest_rollout is None:
         print(f"affcli: used checkpoint {outcome.checkpoint}", file=sys.stderr)

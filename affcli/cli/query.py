@@ -25,6 +25,18 @@ def _pairs(items: list[str], what: str, flag: str) -> dict[str, str]:
     return out
 
 
+def parse_weights(text: str | None) -> dict[str, float] | None:
+    """--weights NAME=NUMBER,... (query, imitate) as a dict; None when not given."""
+    from affcli.errors import InputError
+
+    if not text:
+        return None
+    try:
+        return {k: float(v) for k, v in _pairs([text], "NUMBER", "--weights").items()}
+    except ValueError:
+        raise InputError(f"--weights expects NAME=NUMBER pairs, got {text!r}") from None
+
+
 def query(
     checkpoint: Optional[Path] = typer.Option(None, "--checkpoint", "-c", help="Checkpoint or run folder (default: the newest under checkpoints/)."),
     object_: Optional[Path] = typer.Option(None, "--object", help="Object depth image: 16-bit PNG in mm or .npy (H, W) in m, of the model's size (a camera's image of another size: see --object-crop)."),
@@ -60,12 +72,7 @@ def query(
     camera = DepthMethod.from_options(object_crop, object_window, object_resize, object_margin, depth_scale)
     if camera is not None and object_ is None:
         raise InputError("--object-crop, --object-window, --object-resize, --object-margin and --depth-scale prepare --object; give --object")
-    w = None
-    if weights:
-        try:
-            w = {k: float(v) for k, v in _pairs([weights], "NUMBER", "--weights").items()}
-        except ValueError:
-            raise InputError(f"--weights expects NAME=NUMBER pairs, got {weights!r}") from None
+    w = parse_weights(weights)
     if object_ is None and effect is None and not agents:
         raise InputError("give at least one of --object, --effect, --agent NAME=FILE to condition on")
     if out is not None:

@@ -79,7 +79,7 @@ def imitate(ic: ImitateConfig, progress=None) -> Outcome:
         cfg = load_config("move")  # the playback duration needs the scenario's timing
         given = f"object image {ic.object_path} + effect {ic.effect_path}"
     # the limits are looked up here, so that a caller (a test) can narrow them through this module
-    gens = generate(predictor, givens, cfg, limits=joint_limits(), duration=ic.duration)
+    gens = generate(predictor, givens, cfg, limits=joint_limits(), duration=ic.duration, weights=ic.weights)
     single = len(chosen) == 1 and not ic.all
     if single and ic.executes and gens[0].ambiguous and not ic.force:
         g = gens[0]

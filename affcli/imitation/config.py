@@ -34,6 +34,10 @@ class ImitateConfig:
     # with real durations), "rest" = read off when the generated arm comes to rest
     # (playback_duration), "auto" = model where the checkpoint predicts durations, else rest
     duration: str = "auto"
+    # blending weights of the given channels in the model's query ({"object": 0.6, "effect": 0.4});
+    # None: equal, as every query (docs/model.md, "Ensembles": a seed ensemble imitates better with
+    # more weight on the object)
+    weights: dict[str, float] | None = None
 
     @property
     def executes(self) -> bool:
@@ -64,6 +68,7 @@ def validate(ic: ImitateConfig) -> None:
         (ic.video is not None and Path(ic.video).suffix.lower() != ".mp4", f"--video writes an mp4 file: give a path ending in .mp4, got {ic.video}"),
         (ic.nearest_rollout is not None and ic.demo is None, "--nearest-rollout retrieves by a demo's object and final displacement: it needs --demo"),
         (ic.nearest_rollout is not None and ic.checkpoint is not None, "give --checkpoint (the model) or --nearest-rollout (retrieval), not both"),
+        (ic.nearest_rollout is not None and ic.weights is not None, "--weights blends the model's query: retrieval (--nearest-rollout) has none"),
         (ic.nearest_rollout is not None and not Path(ic.nearest_rollout).exists(), f"robot store {ic.nearest_rollout} does not exist"),
         (ic.demo is not None and not Path(ic.demo).exists(), f"demo store {ic.demo} does not exist (collect one with `affcli collect move --demos`)"),
     ]

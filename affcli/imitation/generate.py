@@ -150,18 +150,19 @@ def clip_to_limits(q: np.ndarray, lower: np.ndarray, upper: np.ndarray, names: l
 
 # -- duration ---------------------------------------------------------------------------------------
 # -- generation -------------------------------------------------------------------------------------
-def generate(predictor, givens: list[dict], cfg: dict, limits=None, duration: str = "auto") -> list[Generated]:
+def generate(predictor, givens: list[dict], cfg: dict, limits=None, duration: str = "auto",
+             weights: dict[str, float] | None = None) -> list[Generated]:
     """The xArm action for each `given` (object image + effect observations), in one batched pass:
     mean and std, the mean brought within the joint limits (reported), and its playback duration
     (`duration`: ImitateConfig.duration). `limits`: (lower, upper, names) as `joint_limits()` gives
-    them (the default)."""
+    them (the default). `weights`: the query's blending weights (None: equal)."""
     lower, upper, names = joint_limits() if limits is None else limits
     timed = predictor.timed
     if duration == "model" and not timed:
         raise InputError(f"--duration model: checkpoint {predictor.path} does not predict durations (it was trained "
                          "on a store without them, or is a baseline); use --duration rest")
     out = []
-    for pred in predictor.predict_many(givens, want=[AGENT], T=predictor.channels.T):  # the dataset's T
+    for pred in predictor.predict_many(givens, want=[AGENT], weights=weights, T=predictor.channels.T):  # the dataset's T
         r = pred[AGENT]
         mean = np.asarray(r.mean, dtype=float)
         action, clip = clip_to_limits(mean, lower, upper, names)
