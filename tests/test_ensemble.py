@@ -60,11 +60,9 @@ def test_an_ensemble_is_one_checkpoint_for_query_eval_and_execute(members, tmp_p
     # eval: the ensemble's table, labelled as one
     ev = json.loads(run_cli("eval", str(ens), "--draws", "1", "--json", "--out", str(tmp_path / "ev"), check_rc=0).stdout)
     assert ev["model"] == "ensemble of 2 blended-cnmp" and set(ev["generation"]["all"]) == {"object", "effect", "ur10"}
-    # execute: its generated actions run in the simulator
-    queries = tmp_path / "queries.zarr"
-    run_cli("dataset", "split", str(small_insert), "--by", "row", "--test-fraction", "0.5", "--out", str(queries), check_rc=0)
-    ex = json.loads(run_cli("execute", str(ens), "--agent", "ur10", "--from", "object+effect", "--dataset", str(queries),
-                            "--limit", "2", "--json", "-q", check_rc=0).stdout)
+    # execute: its generated actions run in the simulator (the held-out openings 24 and 40 are the queries)
+    ex = json.loads(run_cli("execute", str(ens), "--agent", "ur10", "--from", "object+effect", "--limit", "2", "--json", "-q",
+                            check_rc=0).stdout)
     assert ex["model"] == "ensemble of 2 blended-cnmp" and len(ex["results"]) == 2
 
 

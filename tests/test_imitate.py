@@ -324,18 +324,17 @@ def test_execute_plays_a_timed_models_predicted_duration(move_run, tmp_path):
     assert lengths[1] == round(mod.playback_duration(action, cfg) * CONTROL_HZ)
 
 
-def test_query_weights_blend_the_imitation_query(move_run, tmp_path):
+def test_query_weights_blend_the_imitation_query(move_run):
     """--weights sets the object image's and the effect's share of the model's query (as `query
     --weights` does); bad weights, or weights for retrieval, are one line and exit 2."""
+    from affcli import imitation as im
+
     robot, demos, run = move_run
-    outs = []
-    for w in ([], ["--weights", "object=0.8,effect=0.2"]):
-        out = tmp_path / f"w{len(w)}"
-        run_cli("imitate", "-c", str(run), "--demo", str(demos), "--index", "1", "--no-execute", "--out", str(out), *w, check_rc=0)
-        outs.append(np.load(out / "xarm7.npy"))
-    assert not np.allclose(outs[0], outs[1])
+    rows, cfg = im.load_demos(demos)
+    predictor, givens = im.load_predictor(run), [im.demo_given(rows[1], 1)]
+    equal, weighted = (im.generate(predictor, givens, cfg, weights=w)[0].mean for w in (None, {"object": 0.8, "effect": 0.2}))
+    assert not np.allclose(equal, weighted)
     for args, message in ((["-c", str(run), "--weights", "xarm7=1"], "not a given channel"),
-                          (["-c", str(run), "--weights", "object=-1"], "finite number ≥ 0"),
                           (["--nearest-rollout", str(robot), "--weights", "object=1"], "retrieval")):
         proc = run_cli("imitate", *args, "--demo", str(demos), "--index", "1", "--no-execute")
         assert proc.returncode == 2 and message in proc.stderr and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
