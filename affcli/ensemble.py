@@ -23,7 +23,6 @@ from affcli.model.kinds import BLENDED, CONCAT, KNN, build_model
 from affcli.run_record import RunRecord
 
 ENSEMBLE_FILE = checkpoint.ENSEMBLE_FILE
-LABEL = "ensemble"  # the model label of an ensemble (tables, execution.md)
 
 
 def is_ensemble(path) -> bool:
@@ -79,15 +78,24 @@ def write_ensemble(out: Path, members: list[Path], ambiguity: dict, feasibility:
     return Path(out) / ENSEMBLE_FILE
 
 
-def load_ensemble(path: Path) -> Ensemble:
-    """The ensemble in folder `path`; InputError when its file or a member is missing or unreadable."""
+def _read(path: Path) -> tuple[list[Path], dict]:
+    """(member checkpoint folders, the ensemble's thresholds and calibration) of the file in `path`."""
     file = Path(path) / ENSEMBLE_FILE
     try:
         data = json.loads(file.read_text())
-        paths = [Path(m) for m in data["members"]]
-        extra = {k: dict(data[k]) for k in ("ambiguity", "feasibility", "calibration")}
+        return [Path(m) for m in data["members"]], {k: dict(data[k]) for k in ("ambiguity", "feasibility", "calibration")}
     except (OSError, ValueError, KeyError, TypeError) as err:
         raise InputError(f"{file} is not a readable ensemble file ({err})") from None
+
+
+def member_paths(path: Path) -> list[Path]:
+    """The member checkpoint folders of the ensemble in `path`, without loading them."""
+    return _read(path)[0]
+
+
+def load_ensemble(path: Path) -> Ensemble:
+    """The ensemble in folder `path`; InputError when its file or a member is missing or unreadable."""
+    paths, extra = _read(path)
     members = [checkpoint.load(p) for p in paths]
     check_members(members)
     return Ensemble(Path(path), members, members[0].record.copy(**extra))

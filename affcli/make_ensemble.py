@@ -11,7 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from affcli import checkpoint
-from affcli.ensemble import ENSEMBLE_FILE, Ensemble, check_members, load_ensemble, write_ensemble
+from affcli.ensemble import ENSEMBLE_FILE, Ensemble, check_members, write_ensemble
 from affcli.errors import InputError
 from affcli.io import output_dir
 
@@ -43,5 +43,4 @@ def make_ensemble(members: list[Path], out: Path, overwrite: bool = False) -> Pa
     output_dir(out)
     write_ensemble(out, [ck.path for ck in cks], ambiguity_thresholds(model, evaluator, device),
                    feasibility_thresholds(model, evaluator, device), calibration)
-    load_ensemble(out)  # it reads back
     return out

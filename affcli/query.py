@@ -149,7 +149,8 @@ class Predictor:
         self.names = self.channels.names
         self.agent_cols = agent_columns(self.names)
         # trained on a store with real durations: every trajectory it generates comes with one
-        self.timed = self.channels.timed and (self.kind == BLENDED or (self.ensemble and self.model.timed))
+        # (an ensemble's kind is its members': timed members make a timed ensemble)
+        self.timed = self.channels.timed and self.kind == BLENDED
 
     # -- validation -----------------------------------------------------------------------------------
     def _check_given(self, given: dict) -> dict:
@@ -237,8 +238,8 @@ class Predictor:
             targets = {c: torch.zeros(B, grid.shape[1], d) for c, d in self.channels.traj.items()}
             batch = Batch(image, obs_t, obs_y, obs_mask, {c: grid for c in self.channels.traj}, targets,
                           torch.ones(B, len(self.names)), torch.from_numpy(w))
-            modes, pred = {}, self.model.predict(batch, want)
-            durations = self.model.predict_durations(batch, want) if self.timed else {}
+            pred, durations = self.model.predict_with_durations(batch, want) if self.ensemble else (self.model.predict(batch, want), {})
+            modes = {}
         results = []
         for b, g in enumerate(checked):
             outputs = {}

@@ -62,9 +62,9 @@ def default_out(parent: checkpoint.Checkpoint, demo: Path) -> Path:
     return Path("checkpoints") / (demo_name if demo_name.startswith(f"{parent_name}-") else f"{parent_name}-{demo_name}")
 
 
-def parent_ref(parent: checkpoint.Checkpoint) -> dict:
-    """How a transfer run records its parent checkpoint (RunRecord.parent): its path and step."""
-    return {"path": str(parent.path.resolve()), "step": parent.step}
+def parent_ref(path: Path, step: int) -> dict:
+    """How a transfer run records its parent checkpoint folder (RunRecord.parent): its path and step."""
+    return {"path": str(Path(path).resolve()), "step": step}
 
 
 def transfer_record(parent: checkpoint.Checkpoint, run: TransferRun) -> RunRecord:
@@ -110,7 +110,7 @@ def transfer_record(parent: checkpoint.Checkpoint, run: TransferRun) -> RunRecor
     return rec.copy(train=train.validate(), sources=sources, eval_sets=eval_sets, step=0, rng=None, **kept,
                     channels=channels, norm=norm, val_score=None,
                     train_only=[run.new_agent] if run.new_agent is not None and run.shared == "frozen" else None,
-                    parent=parent_ref(parent),
+                    parent=parent_ref(parent.path, parent.step),
                     demo=demo_src, replay_ratio=replay_ratio)
 
 
@@ -147,7 +147,7 @@ def transfer(run: TransferRun, progress: bool = True) -> Path:
         resume_from, clear = check_run_dir(out, run.resume, run.overwrite)
         if resume_from is not None:
             was = resume_from.record.parent or {}
-            if was != parent_ref(parent):  # continuing it would train on from another checkpoint than asked
+            if was != parent_ref(parent.path, parent.step):  # continuing it would train on from another checkpoint than asked
                 raise InputError(f"--resume: {out} was transferred from {was.get('path')} (step {was.get('step')}), not from "
                                  f"{parent.path.resolve()} (step {parent.step}); give that checkpoint, or --overwrite to start again")
             return fit(build_session(resume_from.record, resume_from), out, progress)

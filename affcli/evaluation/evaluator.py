@@ -95,8 +95,9 @@ def predict_with_durations(model: torch.nn.Module, batch: Batch) -> tuple[dict, 
     """(predict_batch's output, the predicted normalised log-duration (B,) of every trajectory
     channel) from one encoding of the batch; no durations for a model without duration heads (a
     fixed-length model, a baseline) or a batch without them."""
-    if isinstance(model, EnsembleModel) and batch.duration is not None:  # each member encodes the batch itself
-        return predict_batch(model, batch), {c: m for c, (m, _) in model.predict_durations(batch, list(model.channels.traj)).items()}
+    if isinstance(model, EnsembleModel) and batch.duration is not None:  # each member encodes the batch once
+        pred, durations = model.predict_with_durations(batch)
+        return pred, {c: mean for c, (mean, _) in durations.items()}
     if batch.duration is None or getattr(model, "durations", None) is None:
         return predict_batch(model, batch), {}
     image, image_of = batch.encoder_images()

@@ -29,8 +29,8 @@ from affcli.errors import InputError
 from affcli.execution.config import EFFECT_SOURCES, ExecuteConfig, validate
 from affcli.execution.queries import Query, build_queries, expected_outcome, source_rows
 from affcli.execution.simulate import Executed, execute_queries, nearest_action
-from affcli.model.ensemble import model_label
 from affcli.execution.summary import Outcome, markdown, write_outputs
+from affcli.model.ensemble import model_label
 
 __all__ = ["EFFECT_SOURCES", "ExecuteConfig", "Executed", "Outcome", "Query", "build_queries", "execute", "expected_outcome",
            "markdown", "nearest_action", "source_rows", "validate", "write_outputs"]

@@ -1,8 +1,8 @@
 """A seed ensemble: K trained models of one dataset and channels answering as one (deep ensembles,
 Lakshminarayanan et al. 2017). Each member is a whole model (ours or the concatenation baseline) with
 its own initialisation and batches; their errors are partly independent, so the mean of their means
-is closer to the truth than a member's (move's imitation 70 -> 78 %, grasp's actions -30 % RMS:
-docs/model.md), and where they disagree the model knows less than any member says: the variance adds
+is closer to the truth than a member's (move's imitation 70 -> 78 %; the held-out RMS moves by a few
+per cent: docs/model.md, "Ensembles"), and where they disagree the model knows less than any member says: the variance adds
 their disagreement to their own (mean of the variances + variance of the means), all in the shared
 normalised units (members of one dataset share its normalisation)."""
 
@@ -40,17 +40,21 @@ class EnsembleModel(nn.Module):
         self.timed = getattr(first, "durations", None) is not None
 
     def predict(self, batch: Batch, want: list[str] | None = None) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
-        preds = [m.predict(batch, want) for m in self.members]
-        return {c: mix([p[c][0] for p in preds], [p[c][1] for p in preds]) for c in preds[0]}
+        return self.predict_with_durations(batch, want)[0]
 
-    def predict_durations(self, batch: Batch, want: list[str]) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
-        """Mean and std (B,) of the normalised log-duration of every wanted trajectory channel, mixed
-        over the members ({} unless they are timed)."""
+    def predict_with_durations(self, batch: Batch, want: list[str] | None = None) -> tuple[dict, dict]:
+        """(mean and std of every wanted channel at the batch's targets, mean and std (B,) of the
+        normalised log-duration of every wanted trajectory channel), each mixed over the members, from
+        one encoding of the batch per member; no durations unless the members are timed."""
+        want = want or self.names
         if not self.timed:
-            return {}
-        out = []
-        image, image_of = batch.encoder_images()
-        for m in self.members:
-            latent = m.encode(image, batch.obs_t, batch.obs_y, batch.obs_mask, batch.weights, image_of)
-            out.append(m.decode_durations(latent, want))
-        return {c: mix([d[c][0] for d in out], [d[c][1] for d in out]) for c in out[0]}
+            preds, durs = [m.predict(batch, want) for m in self.members], [{}]
+        else:
+            image, image_of = batch.encoder_images()
+            preds, durs = [], []
+            for m in self.members:
+                latent = m.encode(image, batch.obs_t, batch.obs_y, batch.obs_mask, batch.weights, image_of)
+                preds.append(m.decode(latent, batch.tgt_t, want))
+                durs.append(m.decode_durations(latent, want))
+        return ({c: mix([p[c][0] for p in preds], [p[c][1] for p in preds]) for c in preds[0]},
+                {c: mix([d[c][0] for d in durs], [d[c][1] for d in durs]) for c in durs[0]})

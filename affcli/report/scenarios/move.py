@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from affcli.ensemble import is_ensemble, load_ensemble
+from affcli.ensemble import is_ensemble, member_paths
 from affcli.report.context import ReportContext, Section
 
 TARGET = 0.9  # the issue's success target for pushes and strikes alike
@@ -64,12 +64,13 @@ def imitation_table(ckpt_or_store: Path, demos: Path, cache: Path, retrieval: bo
     key = {"source": str(Path(ckpt_or_store).resolve()), "demos": store_hash(demos)}
     if retrieval:
         key["store"] = store_hash(ckpt_or_store)
-    elif is_ensemble(ckpt_or_store):  # its members' checkpoints and steps
-        key["members"] = [[str(ck.path), ck.step] for ck in load_ensemble(Path(ckpt_or_store)).members]
     else:
         from affcli import checkpoint
 
-        key["step"] = checkpoint.load_record(ckpt_or_store).step
+        if is_ensemble(ckpt_or_store):  # its members' checkpoints and steps
+            key["members"] = [[str(p), checkpoint.load_record(p).step] for p in member_paths(Path(ckpt_or_store))]
+        else:
+            key["step"] = checkpoint.load_record(ckpt_or_store).step
     if cache.exists():
         cached = json.loads(cache.read_text())
         if cached.get("key") == key:
@@ -90,7 +91,9 @@ def imitation_section(ctx: ReportContext) -> Section:
         from affcli.make_ensemble import make_ensemble
 
         folder = ctx.plan.runs / "ensemble-of-seeds"
-        make_ensemble(list(ctx.ours_ckpts), folder, overwrite=True)
+        seeds = [Path(c).resolve() for c in ctx.ours_ckpts]
+        if not is_ensemble(folder) or member_paths(folder) != seeds:  # made once, again when the seeds change
+            make_ensemble(seeds, folder, overwrite=True)
         ensemble = imitation_table(folder, demos, ctx.plan.runs / "imitation-ensemble.json")
     return imitation_markdown(ours, nearest, demos, ensemble)
 

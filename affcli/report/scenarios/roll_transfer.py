@@ -48,7 +48,8 @@ def _transfer_run(plan: ReportPlan, before: Path, demo_store: Path, out: Path) -
         old = checkpoint.load(out, newest=True)
     except InputError:
         old = None
-    same = old is not None and old.record.parent == parent_ref(checkpoint.load(before)) and old.record.train.steps == plan.transfer_steps
+    parent = parent_ref(checkpoint.resolve(before), checkpoint.load_record(before).step)
+    same = old is not None and old.record.parent == parent and old.record.train.steps == plan.transfer_steps
     if same and old.step >= plan.transfer_steps:
         return checkpoint.resolve(out)
     stale = old is not None and not same

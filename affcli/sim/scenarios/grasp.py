@@ -168,8 +168,8 @@ def run(world, cfg: dict, item: dict, rng: np.random.Generator, agents) -> Rollo
 def execute(world, cfg: dict, item: dict, rng: np.random.Generator, agents, action: np.ndarray,
             duration: float | None = None) -> Rollout:
     """Play `action` ((T, dof) of item's agent on normalised time, over the scripted plan's duration
-    for this object and agent, or `duration` s: a timed model's predicted duration) from the start state of `item` drawn from `rng` (a stored rollout's
-    seed rebuilds it), instead of the scripted grasp; measured as `run` measures. Guarded like the
+    for this object and agent, or `duration` s: a timed model's predicted duration) from the start
+    state of `item` drawn from `rng` (a stored rollout's seed rebuilds it), instead of the scripted grasp; measured as `run` measures. Guarded like the
     script: while the commanded hand is still open (closure below OPEN), a press on the object above guard_force stops the
     arm where it is for the rest of the action (a protective stop; the hand still closes as
     commanded), so a generated grasp cannot press an object into the table either."""
