@@ -58,6 +58,28 @@ def run_cli(*args: str, check_rc: int | None = None, timeout: float = 300, **kw)
     return proc
 
 
+@pytest.fixture
+def cli(capfd):
+    """`affcli ARGS` in this process, with run_cli's return code and output: for the cases that fail
+    at once (bad input), which would otherwise pay an interpreter's start-up with torch (about 2 s)
+    each. What must behave as in a shell (Ctrl-C, kills, whole runs) stays with run_cli; the corpus of
+    tests/test_bad_input.py checks in-process runs the same way."""
+    from affcli.cli.app import run
+
+    def call(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+        capfd.readouterr()
+        old = os.getcwd()
+        os.chdir(cwd or REPO)
+        try:
+            rc = run([str(a) for a in args])
+        finally:
+            os.chdir(old)
+        out, err = capfd.readouterr()
+        return subprocess.CompletedProcess(list(args), rc, out, err)
+
+    return call
+
+
 @pytest.fixture(scope="session")
 def small_insert(tmp_path_factory):
     """A small real `insert` collection (2 rollouts per opening), shared by several tests."""
@@ -89,3 +111,27 @@ def tiny_record():
     return RunRecord("blended-cnmp", ModelConfig(), TrainConfig(), Channels((64, 64), 3, (("ur10", 7),), 100, "N"),
                      norm, "insert", src, [src.with_rows("train", 1.0)],
                      {"train": src.with_rows("train"), "test": src.with_rows("test")}, ["a", "b"], ["inserted"])
+
+
+# Seconds each test file took on two xdist workers (`pytest -n 2 --dist loadfile --durations=0`,
+# summed per file, 2026-12-17). The README's command hands whole files to the two workers; xdist would
+# send the files with the most tests first, which left the one-test files that train for a minute
+# (test_selection, test_ambiguity) to the end, one worker idle beside them. Longest first instead
+# (xdist's own reordering is turned off below). Only the order depends on these figures: a
+# stale one costs balance, never a result; files not listed run last, in collection order.
+FILE_SECONDS = {
+    "test_eval_report.py": 158, "test_model.py": 158, "test_ray_engine.py": 135, "test_imitate.py": 118,
+    "test_reliability.py": 96, "test_execute.py": 95, "test_ambiguity.py": 91, "test_move_ranges.py": 76,
+    "test_selection.py": 52, "test_move.py": 49, "test_new_agent.py": 45, "test_ensemble.py": 42,
+    "test_ddp.py": 37, "test_roll_ranges.py": 33, "test_collect_resume.py": 26, "test_bad_input.py": 25,
+    "test_roll.py": 17, "test_dataset_import.py": 13, "test_grasp_ranges.py": 12, "test_robots.py": 8,
+}
+
+
+def pytest_collection_modifyitems(config, items):
+    items.sort(key=lambda item: -FILE_SECONDS.get(item.path.name, 0))  # stable: a file's tests keep their order
+
+
+def pytest_configure(config):
+    if hasattr(config.option, "loadscopereorder"):  # pytest-xdist's --dist loadfile: keep the order above
+        config.option.loadscopereorder = False

@@ -14,11 +14,11 @@ latent = 64
 hidden = 128
 conv_channels = [8, 16, 16]
 [train]
-steps = 800
+steps = 500
 batch_size = 32
 lr = 0.002
-eval_every = 400
-checkpoint_every = 800
+eval_every = 250
+checkpoint_every = 500
 latents_every = 0
 """
 

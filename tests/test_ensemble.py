@@ -67,7 +67,7 @@ def test_an_ensemble_is_one_checkpoint_for_query_eval_and_execute(members, tmp_p
 
 
 @pytest.mark.heavy
-def test_bad_ensembles_are_one_line(members, tmp_path):
+def test_bad_ensembles_are_one_line(members, tmp_path, cli):
     root, store, runs = members
     other = tmp_path / "subset-run"  # the same store, other training rows
     run_cli("train", str(store), "--out", str(other), "--config", str(root / "tiny.toml"), "--steps", "2",
@@ -78,14 +78,14 @@ def test_bad_ensembles_are_one_line(members, tmp_path):
     done = tmp_path / "done"
     run_cli("ensemble", *map(str, runs), "--out", str(done), check_rc=0)
     for args, message in (((str(runs[0]),), "at least two"), ((str(runs[0]), str(other)), "differ in their")):
-        proc = run_cli("ensemble", *args, "--out", str(tmp_path / "new"))
+        proc = cli("ensemble", *args, "--out", str(tmp_path / "new"))
         assert proc.returncode == 2 and message in proc.stderr and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
         assert not (tmp_path / "new").exists()
-    proc = run_cli("ensemble", *map(str, runs), "--out", str(busy))
+    proc = cli("ensemble", *map(str, runs), "--out", str(busy))
     assert proc.returncode == 2 and "holds other files" in proc.stderr and (busy / "notes.txt").read_text() == "mine"
-    proc = run_cli("ensemble", *map(str, runs), "--out", str(done))
+    proc = cli("ensemble", *map(str, runs), "--out", str(done))
     assert proc.returncode == 2 and "--overwrite" in proc.stderr
     run_cli("ensemble", *map(str, runs), "--out", str(done), "--overwrite", check_rc=0)
     # a command that takes one run says so
-    proc = run_cli("transfer", str(done), "--demo", str(store), "--steps", "2", "--out", str(tmp_path / "t"))
+    proc = cli("transfer", str(done), "--demo", str(store), "--steps", "2", "--out", str(tmp_path / "t"))
     assert proc.returncode == 2 and "is an ensemble of runs" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1

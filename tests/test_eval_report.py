@@ -127,7 +127,7 @@ def test_grasp_tables_split_by_outcome(small_grasp, tiny_cfg, tmp_path):
     assert len(res.groups["all"]) == 15
 
 
-def test_bad_input_exits_2(insert_report, small_insert, tmp_path):
+def test_bad_input_exits_2(insert_report, small_insert, tmp_path, cli):
     run = insert_report / "runs" / "blended-s0"
     cases = [
         (["eval", str(tmp_path / "missing")], "does not exist"),
@@ -140,7 +140,7 @@ def test_bad_input_exits_2(insert_report, small_insert, tmp_path):
     ]
     np.save(tmp_path / "x.npy", np.zeros((100, 3)))
     for args, text in cases:
-        proc = run_cli(*args)
+        proc = cli(*args)
         assert proc.returncode == 2 and text in proc.stderr and "Traceback" not in proc.stderr, (args, proc.stderr)
     assert not (tmp_path / "t").exists() and not (tmp_path / "e").exists()
     # a baseline answers a query too (retrieval: a recorded trajectory, no std and no flag)
@@ -179,7 +179,7 @@ def test_roll_report_curvature_ambiguity_and_transfer_table(tmp_path):
     cfg = tmp_path / "roll.toml"
     cfg.write_text(ROLL_CFG)
     run_cli("report", "roll", "--dataset", str(tmp_path / "roll.zarr"), "--rollouts-per-object", "1", "--seeds", "1",
-            "--baselines", "knn", "--steps", "20", "--transfer-steps", "10", "--config", str(cfg), "--runs", str(tmp_path / "runs"),
+            "--baselines", "knn", "--steps", "20", "--transfer-steps", "10", "--no-execution", "--config", str(cfg), "--runs", str(tmp_path / "runs"),
             "--out", str(tmp_path / "out"), "--draws", "1", check_rc=0, timeout=600)
     data = json.loads((tmp_path / "out" / "report.json").read_text())
     assert set(data["curvature"]["true"]) == {"rolled", "not_rolled"}
@@ -196,3 +196,5 @@ def test_roll_report_curvature_ambiguity_and_transfer_table(tmp_path):
     assert [meta["objects"][i] for i in meta["dataset"]["objects"]] == ["sphere"]
     md = (tmp_path / "out" / "report.md").read_text()
     assert "the paper's Table III" in md and "| robot to robot: paper |" in md
+    # --no-execution: no section of executed actions, and the regenerating command says so
+    assert "execution" not in data and "## Executed in simulation" not in md and "--no-execution" in md.splitlines()[2]

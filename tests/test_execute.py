@@ -116,7 +116,7 @@ def test_execute_scores_cross_embodiment_and_pick_resolves_the_ambiguity(roll_ru
     assert [r["row"] for r in json.loads(proc.stdout)["results"]] == [kuka_unseen[0]]
 
 
-def test_execute_bad_input_is_one_line_and_exit_2(roll_run, small_grasp, tmp_path):
+def test_execute_bad_input_is_one_line_and_exit_2(roll_run, small_grasp, tmp_path, cli):
     from affcli.data.tuples import load_rollouts
 
     data, run = roll_run
@@ -134,7 +134,7 @@ def test_execute_bad_input_is_one_line_and_exit_2(roll_run, small_grasp, tmp_pat
         (["--agent", "ur10", "--dataset", str(tmp_path / "none.zarr")], "does not exist"),
     ]
     for args, text in cases:
-        proc = run_cli("execute", str(run), *args, "--out", str(tmp_path / "o"), "-q")
+        proc = cli("execute", str(run), *args, "--out", str(tmp_path / "o"), "-q")
         assert proc.returncode == 2 and text in proc.stderr, (args, proc.stderr)
         assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
     assert not (tmp_path / "o").exists()

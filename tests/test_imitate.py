@@ -21,8 +21,9 @@ def move_run(tmp_path_factory):
     """(robot store, demo store, run folder): 2 robot rollouts and 1 demo per object, 200 steps."""
     root = tmp_path_factory.mktemp("imitate")
     robot, demos, run, cfg = root / "move.zarr", root / "demos.zarr", root / "run", quick_config(root)
-    run_cli("collect", "move", "--config", str(cfg), "-k", "2", "--out", str(robot), "-q", check_rc=0)
-    run_cli("collect", "move", "--config", str(cfg), "--demos", "-k", "1", "--out", str(demos), "-q", check_rc=0)
+    # one worker: every worker calibrates the strikes before its first rollout (the same data either way)
+    run_cli("collect", "move", "--config", str(cfg), "-k", "2", "--out", str(robot), "-q", "-j", "1", check_rc=0)
+    run_cli("collect", "move", "--config", str(cfg), "--demos", "-k", "1", "--out", str(demos), "-q", "-j", "1", check_rc=0)
     (root / "tiny.toml").write_text(TINY)
     run_cli("train", str(robot), "--out", str(run), "--config", str(root / "tiny.toml"), "--steps", "200", "-q", check_rc=0)
     return robot, demos, run
@@ -168,31 +169,31 @@ def test_joint_limit_clipping_is_reported(move_run, monkeypatch):
     assert np.all(np.abs(out.generated.action[:, 0]) <= 0.01)
 
 
-def _fails_cleanly(*args):
-    proc = run_cli(*args)
+def _fails_cleanly(cli, *args):
+    proc = cli(*args)
     assert proc.returncode == 2, (proc.returncode, proc.stdout, proc.stderr)
     assert "Traceback" not in proc.stderr and proc.stderr.strip().count("\n") == 0, proc.stderr
     assert proc.stderr.startswith("affcli: error: ")
     return proc.stderr
 
 
-def test_bad_input_exits_2(move_run, small_insert, tmp_path):
+def test_bad_input_exits_2(move_run, small_insert, tmp_path, cli):
     import cv2
 
     robot, demos, run = move_run
-    assert "does not exist" in _fails_cleanly("imitate", "-c", str(run), "--demo", str(tmp_path / "none.zarr"))
-    assert "out of range" in _fails_cleanly("imitate", "-c", str(run), "--demo", str(demos), "--index", "4")
+    assert "does not exist" in _fails_cleanly(cli, "imitate", "-c", str(run), "--demo", str(tmp_path / "none.zarr"))
+    assert "out of range" in _fails_cleanly(cli, "imitate", "-c", str(run), "--demo", str(demos), "--index", "4")
     small = tmp_path / "small.png"
     cv2.imwrite(str(small), np.full((32, 32), 500, np.uint16))
     np.savez(tmp_path / "final.npz", t=np.array([1.0]), y=np.array([[0.1, 0.0, 0.0]]))
-    assert "expects (64, 64)" in _fails_cleanly("imitate", "-c", str(run), "--object", str(small), "--effect", str(tmp_path / "final.npz"))
-    assert "start state" in _fails_cleanly("imitate", "-c", str(run), "--object", str(small), "--effect",
+    assert "expects (64, 64)" in _fails_cleanly(cli, "imitate", "-c", str(run), "--object", str(small), "--effect", str(tmp_path / "final.npz"))
+    assert "start state" in _fails_cleanly(cli, "imitate", "-c", str(run), "--object", str(small), "--effect",
                                            str(tmp_path / "final.npz"), "--execute")
     # a real checkpoint of another scenario (insert: ur10 only)
     other = tmp_path / "insert-run"
     (tmp_path / "t.toml").write_text(TINY)
     run_cli("train", str(small_insert), "--out", str(other), "--config", str(tmp_path / "t.toml"), "--steps", "10", "-q", check_rc=0)
-    assert "no xarm7 channel" in _fails_cleanly("imitate", "-c", str(other), "--demo", str(demos))
+    assert "no xarm7 channel" in _fails_cleanly(cli, "imitate", "-c", str(other), "--demo", str(demos))
 
 
 def test_nearest_rollout_replays_the_retrieved_recording(move_run, tmp_path):

@@ -133,7 +133,7 @@ def test_checkpoints_survive_a_kill_and_refuse_corruption(grasp_run, tmp_path):
     assert proc.returncode == 2 and "meta.json" in proc.stderr and "Traceback" not in proc.stderr
 
 
-def test_query_short_form_and_bad_inputs(grasp_run, small_grasp, tmp_path):
+def test_query_short_form_and_bad_inputs(grasp_run, small_grasp, tmp_path, cli):
     # the user's short form against the newest checkpoint under ./checkpoints
     (tmp_path / "checkpoints").mkdir()
     shutil.copytree(grasp_run, tmp_path / "checkpoints" / "grasp")
@@ -170,9 +170,9 @@ def test_query_short_form_and_bad_inputs(grasp_run, small_grasp, tmp_path):
         "unknown want": (["--effect", str(files / "effect.npy"), "--want", "kuka"], "unknown wanted"),
     }
     for what, (args, msg) in bad.items():
-        proc = run_cli("query", *args, "--want", "effect", cwd=tmp_path)
+        proc = cli("query", *args, "--want", "effect", cwd=tmp_path)
         assert proc.returncode == 2 and msg in proc.stderr and "Traceback" not in proc.stderr, what
-    proc = run_cli("query", "--effect", str(files / "effect.npy"), "--want", "effect", cwd=tmp_path / "in")
+    proc = cli("query", "--effect", str(files / "effect.npy"), "--want", "effect", cwd=tmp_path / "in")
     assert proc.returncode == 2 and "no checkpoint" in proc.stderr
 
 

@@ -32,8 +32,9 @@ def small_move(tmp_path_factory):
     """Three robot rollouts per object (12), and two experimenter demos per object (8), same seed."""
     root = tmp_path_factory.mktemp("move")
     robot, demos, cfg = root / "move.zarr", root / "demos.zarr", quick_config(root)
-    run_cli("collect", "move", "--config", str(cfg), "-k", "3", "--out", str(robot), "-q", check_rc=0)
-    run_cli("collect", "move", "--config", str(cfg), "--demos", "-k", "2", "--out", str(demos), "-q", check_rc=0)
+    # one worker: every worker calibrates the strikes before its first rollout (the same data either way)
+    run_cli("collect", "move", "--config", str(cfg), "-k", "3", "--out", str(robot), "-q", "-j", "1", check_rc=0)
+    run_cli("collect", "move", "--config", str(cfg), "--demos", "-k", "2", "--out", str(demos), "-q", "-j", "1", check_rc=0)
     return robot, demos
 
 

@@ -18,7 +18,8 @@ def test_best_checkpoint_is_the_lowest_validation_error_and_resume_goes_on_from_
     from affcli.data.tuples import load_rollouts
 
     data, run = tmp_path / "move.zarr", tmp_path / "run"
-    run_cli("collect", "move", "--config", str(quick_config(tmp_path)), "-k", "8", "--out", str(data), "-q", check_rc=0)
+    # one worker: every worker calibrates the strikes before its first rollout (the same data either way)
+    run_cli("collect", "move", "--config", str(quick_config(tmp_path)), "-k", "8", "--out", str(data), "-q", "-j", "1", check_rc=0)
     (tmp_path / "cfg.toml").write_text(TINY + "val_every = 3\n")
     run_cli("train", str(data), "--out", str(run), "--config", str(tmp_path / "cfg.toml"), "--steps", "300", "-q", check_rc=0)
     log = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]

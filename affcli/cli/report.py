@@ -25,6 +25,7 @@ def report(
     init_steps: Optional[int] = typer.Option(None, "--init-steps", min=1, help="roll: steps of the transfer table's initial runs (default: --steps)."),
     baseline_steps: Optional[int] = typer.Option(None, "--baseline-steps", min=1, help="Steps of the concatenation baselines (default: --steps)."),
     no_transfer: bool = typer.Option(False, "--no-transfer", help="roll: skip the transfer table (Table III)."),
+    no_execution: bool = typer.Option(False, "--no-execution", help="Skip the section that executes generated actions in PyBullet."),
     draws: int = typer.Option(5, "--draws", min=1, help="Evaluation draws per run."),
     seed: int = typer.Option(0, "--seed", min=0, max=2**32 - 1, help="Seed of the collection when the dataset is missing (training seeds are 0..seeds-1)."),
     rollouts_per_object: Optional[int] = typer.Option(None, "--rollouts-per-object", min=1, help="Collection size when the dataset is missing (small runs)."),
@@ -43,7 +44,7 @@ def report(
     chosen = BASELINES if baselines == "all" else () if baselines == "none" else tuple(b.strip() for b in baselines.split(",") if b.strip())
     plan = ReportPlan(scenario, seeds=seed_list, baselines=chosen, out=out, runs=runs, dataset=dataset, config=config,
                       steps=steps, transfer_steps=transfer_steps, init_steps=init_steps, baseline_steps=baseline_steps,
-                      transfer=not no_transfer, draws=draws, seed=seed, rollouts_per_object=rollouts_per_object, threads=threads,
+                      transfer=not no_transfer, execution=not no_execution, draws=draws, seed=seed, rollouts_per_object=rollouts_per_object, threads=threads,
                       engine=engine, address=address)
     path = build_report(plan)
     print(f"report {path}")

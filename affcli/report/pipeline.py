@@ -123,7 +123,8 @@ def build_report(plan: ReportPlan) -> Path:
         figures += [f"Held-out tuples, given `{name}` (seed 0): predicted mean ± 2 std (dashed, band) vs truth (solid).", "",
                     f"![predictions {name}](img/{p.name})", ""]
     extra: dict = {}
-    for section in [calibration_section(ctx), execution_section(ctx), *scenario.sections(ctx)]:
+    executed = [execution_section(ctx)] if plan.execution else []
+    for section in [calibration_section(ctx), *executed, *scenario.sections(ctx)]:
         figures += section.lines
         extra.update(section.data)
         found += section.claims

@@ -30,6 +30,7 @@ class ReportPlan:
     init_steps: int | None = None  # ... steps of the transfer table's initial runs (default: steps)
     baseline_steps: int | None = None  # steps of the concatenation baselines (default: steps)
     transfer: bool = True  # scenarios with a transfer table (roll): the Table III experiment
+    execution: bool = True  # the executed-in-simulation section (every held-out rollout run in PyBullet)
     draws: int = 5
     seed: int = 0  # seed of the collection (when the dataset is missing)
     rollouts_per_object: int | None = None  # collection size override (tiny runs in tests)
@@ -88,4 +89,6 @@ def command_line(plan: ReportPlan) -> str:
             parts.append(f"{flag} {value}")
     if not plan.transfer and scenarios.get(plan.scenario).has_transfer_table:
         parts.append("--no-transfer")
+    if not plan.execution:
+        parts.append("--no-execution")
     return " ".join(parts)
