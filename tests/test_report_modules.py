@@ -67,6 +67,12 @@ def test_no_transfer_is_named_only_where_there_is_a_transfer_table():
     assert report.command_line(report.ReportPlan("roll").validate()) == "affcli report roll --seeds 3"
 
 
+def test_no_execution_is_named_in_every_scenario():
+    for name in SCENARIOS:
+        plan = report.ReportPlan(name, seeds=1, execution=False).validate()
+        assert report.command_line(plan) == f"affcli report {name} --seeds 1 --no-execution"
+
+
 def _ctx(manifest=None, ours=None):
     plan = report.ReportPlan("move").validate()
     return SimpleNamespace(plan=plan, manifest=manifest or {}, ours=ours)
