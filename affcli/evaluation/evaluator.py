@@ -95,15 +95,11 @@ def predict_with_durations(model: torch.nn.Module, batch: Batch) -> tuple[dict, 
     """(predict_batch's output, the predicted normalised log-duration (B,) of every trajectory
     channel) from one encoding of the batch; no durations for a model without duration heads (a
     fixed-length model, a baseline) or a batch without them."""
-    if isinstance(model, EnsembleModel) and batch.duration is not None:  # each member encodes the batch once
-        pred, durations = model.predict_with_durations(batch)
-        return pred, {c: mean for c, (mean, _) in durations.items()}
-    if batch.duration is None or getattr(model, "durations", None) is None:
+    timed = model.timed if isinstance(model, EnsembleModel) else getattr(model, "durations", None) is not None
+    if batch.duration is None or not timed:
         return predict_batch(model, batch), {}
-    image, image_of = batch.encoder_images()
-    latent = model.encode(image, batch.obs_t, batch.obs_y, batch.obs_mask, batch.weights, image_of)
-    durations = {c: mean for c, (mean, _) in model.decode_durations(latent, list(model.channels.traj)).items()}
-    return model.decode(latent, batch.tgt_t, model.names), durations
+    pred, durations = model.predict_with_durations(batch)  # an ensemble: each member encodes the batch once
+    return pred, {c: mean for c, (mean, _) in durations.items()}
 
 
 def duration_errors(durations: dict[str, torch.Tensor], batch: Batch, channels: Channels, norm: Normalizer,

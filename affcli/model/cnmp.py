@@ -278,6 +278,14 @@ class BlendedCNMP(nn.Module):
         latent = self.encode(image, batch.obs_t, batch.obs_y, batch.obs_mask, batch.weights, image_of)
         return self.decode(latent, batch.tgt_t, want or self.names)
 
+    def predict_with_durations(self, batch: Batch, want: list[str] | None = None) -> tuple[dict, dict]:
+        """(predict's output, decode_durations' output for the wanted channels) from one encoding of
+        the batch ({} durations for a fixed-length model)."""
+        want = want or self.names
+        image, image_of = batch.encoder_images()
+        latent = self.encode(image, batch.obs_t, batch.obs_y, batch.obs_mask, batch.weights, image_of)
+        return self.decode(latent, batch.tgt_t, want), self.decode_durations(latent, want)
+
     def loss(self, batch: Batch) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         """Total loss and the per-channel mean NLL over the samples that have the channel. With
         batch.image_targets, the image term is the mean over those samples (an unbiased estimate of

@@ -40,21 +40,18 @@ class EnsembleModel(nn.Module):
         self.timed = getattr(first, "durations", None) is not None
 
     def predict(self, batch: Batch, want: list[str] | None = None) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
-        return self.predict_with_durations(batch, want)[0]
+        return _mixed([m.predict(batch, want) for m in self.members])
 
     def predict_with_durations(self, batch: Batch, want: list[str] | None = None) -> tuple[dict, dict]:
         """(mean and std of every wanted channel at the batch's targets, mean and std (B,) of the
         normalised log-duration of every wanted trajectory channel), each mixed over the members, from
         one encoding of the batch per member; no durations unless the members are timed."""
-        want = want or self.names
         if not self.timed:
-            preds, durs = [m.predict(batch, want) for m in self.members], [{}]
-        else:
-            image, image_of = batch.encoder_images()
-            preds, durs = [], []
-            for m in self.members:
-                latent = m.encode(image, batch.obs_t, batch.obs_y, batch.obs_mask, batch.weights, image_of)
-                preds.append(m.decode(latent, batch.tgt_t, want))
-                durs.append(m.decode_durations(latent, want))
-        return ({c: mix([p[c][0] for p in preds], [p[c][1] for p in preds]) for c in preds[0]},
-                {c: mix([d[c][0] for d in durs], [d[c][1] for d in durs]) for c in durs[0]})
+            return self.predict(batch, want), {}
+        outs = [m.predict_with_durations(batch, want) for m in self.members]
+        return _mixed([p for p, _ in outs]), _mixed([d for _, d in outs])
+
+
+def _mixed(parts: list[dict[str, tuple[torch.Tensor, torch.Tensor]]]) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
+    """Per channel: the members' (mean, std) mixed into one (`mix`)."""
+    return {c: mix([p[c][0] for p in parts], [p[c][1] for p in parts]) for c in parts[0]}

@@ -169,10 +169,11 @@ def execute(world, cfg: dict, item: dict, rng: np.random.Generator, agents, acti
             duration: float | None = None) -> Rollout:
     """Play `action` ((T, dof) of item's agent on normalised time, over the scripted plan's duration
     for this object and agent, or `duration` s: a timed model's predicted duration) from the start
-    state of `item` drawn from `rng` (a stored rollout's seed rebuilds it), instead of the scripted grasp; measured as `run` measures. Guarded like the
-    script: while the commanded hand is still open (closure below OPEN), a press on the object above guard_force stops the
-    arm where it is for the rest of the action (a protective stop; the hand still closes as
-    commanded), so a generated grasp cannot press an object into the table either."""
+    state of `item` drawn from `rng` (a stored rollout's seed rebuilds it), instead of the scripted
+    grasp; measured as `run` measures. Guarded like the script: while the commanded hand is still
+    open (closure below OPEN), a press on the object above guard_force stops the arm where it is for
+    the rest of the action (a protective stop; the hand still closes as commanded), so a generated
+    grasp cannot press an object into the table either."""
     sc = _Scene(world, cfg, item, rng, agents)
     sc.agent.replay(action, sc.duration if duration is None else duration, guard=lambda a: a.closure_cmd < OPEN and sc.guard(a))
     return sc.measured()
