@@ -211,3 +211,37 @@ def test_a_duration_head_learns_a_duration_that_the_effect_tells():
     pred, true = norm.seconds("effect", mean.numpy()), norm.seconds("effect", b.duration["effect"].numpy())
     err = np.sqrt(np.mean((pred - true) ** 2))
     assert err < 0.5 * true.std()  # the mean duration's error is true.std() (measured: 0.20 x)
+
+
+def test_blend_weight_checks_blend_the_models_own_latents():
+    """scripts/blend_weight_checks.py: a blend of the channels' own latents with the batch's weights
+    is the model's encoding; confidence weights are convex over the given channels and favour the
+    channel whose own prediction is surer; rms_errors scores only the channels predicted."""
+    import sys
+
+    from affcli.evaluation.evaluator import rms_errors
+    from affcli.model.cnmp import BlendedCNMP
+    from affcli.model.config import ModelConfig
+    from conftest import REPO
+
+    sys.path.insert(0, str(REPO / "scripts"))
+    from blend_weight_checks import channel_latents, confidence_weights
+
+    ro = _rollouts(["object", "outcome"])
+    s = _sampler(ro)
+    torch.manual_seed(0)
+    model = BlendedCNMP(s.channels, ModelConfig(latent=16, hidden=32, conv_channels=(4, 4, 4)))
+    given = ["object", "ur10"]
+    b = s.fixed(0, given, np.random.default_rng(0), 3)
+    cols = [model.names.index(c) for c in given]
+    with torch.no_grad():
+        z = channel_latents(model, b, cols)
+        blended = sum(b.weights[:, c:c + 1] * z[c] for c in cols)
+        assert torch.allclose(blended, model.encode(b.image, b.obs_t, b.obs_y, b.obs_mask, b.weights), atol=1e-6)
+        w = confidence_weights(model, b, z, "effect", 2.0)
+        sigma = torch.stack([model.decode(z[c], b.tgt_t, ["effect"])["effect"][1].flatten(1).mean(1) for c in cols], 1)
+        pred = model.decode(blended, b.tgt_t, ["effect"])
+    assert torch.allclose(w.sum(1), torch.ones(len(w))) and (w[:, model.names.index("effect")] == 0).all()
+    surer = sigma.argmin(1)
+    assert (w[:, cols].argmax(1) == surer).all()
+    assert set(rms_errors(pred, b, s.channels, _norm(ro))) == {"effect"}

@@ -122,10 +122,12 @@ def duration_errors(durations: dict[str, torch.Tensor], batch: Batch, channels: 
 
 
 def rms_errors(pred: dict, batch: Batch, channels: Channels, norm: Normalizer, rows: np.ndarray | None = None) -> dict[str, float]:
-    """Per channel RMS of the predicted mean over the samples that have the channel (and are
-    among `rows`, a (B,) bool mask, when given)."""
+    """Per predicted channel, the RMS of the predicted mean over the samples that have the channel
+    (and are among `rows`, a (B,) bool mask, when given)."""
     out = {}
     for c, name in enumerate(channels.names):
+        if name not in pred:
+            continue
         mask = batch.present[:, c].bool().cpu().numpy()
         if rows is not None:
             mask = mask & rows
