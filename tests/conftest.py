@@ -80,20 +80,34 @@ def cli(capfd):
     return call
 
 
+def shared_collection(tmp_path_factory, scenario: str, *args: str) -> Path:
+    """A real collection made once per test run and read by every pytest-xdist worker: the first
+    worker to ask collects it under a file lock, the others wait and read it (a worker's own
+    session fixture would collect it once per worker). Tests only read these stores."""
+    from filelock import FileLock
+
+    base = tmp_path_factory.getbasetemp()
+    root = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base  # this run's, shared by its workers
+    out = root / f"shared-{scenario}" / f"{scenario}.zarr"
+    with FileLock(str(root / f"shared-{scenario}.lock")):
+        done = out.parent / "complete"
+        if not done.exists():
+            out.parent.mkdir(exist_ok=True)
+            run_cli("collect", scenario, *args, "--out", str(out), "-q", check_rc=0)
+            done.touch()
+    return out
+
+
 @pytest.fixture(scope="session")
 def small_insert(tmp_path_factory):
     """A small real `insert` collection (2 rollouts per opening), shared by several tests."""
-    out = tmp_path_factory.mktemp("insert") / "insert.zarr"
-    run_cli("collect", "insert", "-k", "2", "--out", str(out), "-q", check_rc=0)
-    return out
+    return shared_collection(tmp_path_factory, "insert", "-k", "2")
 
 
 @pytest.fixture(scope="session")
 def small_grasp(tmp_path_factory):
     """A small real `grasp` collection (2 rollouts per agent and object)."""
-    out = tmp_path_factory.mktemp("grasp") / "grasp.zarr"
-    run_cli("collect", "grasp", "-k", "2", "--out", str(out), "-q", check_rc=0)
-    return out
+    return shared_collection(tmp_path_factory, "grasp", "-k", "2")
 
 
 def tiny_record():
