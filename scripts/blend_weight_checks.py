@@ -4,9 +4,11 @@ sigma(w | c)^-p, the mean predicted std (normalised) of w when c alone is given:
 experts-like blend that trusts the channel which, alone, is surer of the answer.
 
     .venv/bin/python scripts/blend_weight_checks.py RUN [--splits val,test] [--powers 0.5,1,2] [--draws 5] [--out FILE.json]
+    .venv/bin/python scripts/blend_weight_checks.py RUN --dataset STORE --splits train   # another store's rows
 
 For every input configuration of two or more channels and every channel it does not give, on each
-split (the run's validation rows, carved from the training objects, and its held-out objects): the
+split (the run's validation rows, carved from the training objects, and its held-out objects; or,
+with --dataset, the rows of another store, e.g. a training object the run was kept from): the
 RMS of the generated channel (physical units; the image in normalised depth), mean over the draws
 of `affcli eval`. The blend is over latents of the one model, as in training (docs/model.md,
 "Network"): every weighting here is a point of the convex set the model was trained on.
@@ -48,9 +50,9 @@ def confidence_weights(model, batch, z: dict[int, torch.Tensor], want: str, powe
 
 
 @torch.no_grad()
-def check(run: Path, split: str, powers: list[float], draws: int) -> dict:
+def check(run: Path, split: str, powers: list[float], draws: int, dataset: Path | None = None) -> dict:
     """{wanted channel: {configuration: {"equal": RMS, "p=POWER": RMS, ...}}} on one split."""
-    tg = prepare(run, split)
+    tg = prepare(run, split, dataset)
     model, ev = tg.session.model, tg.evaluator
     names = model.names
     acc: dict = {}
@@ -91,14 +93,16 @@ def main() -> None:
     ap.add_argument("--splits", default="val,test")
     ap.add_argument("--powers", default="0.5,1,2")
     ap.add_argument("--draws", type=int, default=5)
+    ap.add_argument("--dataset", type=Path, default=None, help="score the rows of this store (--splits train, test or all)")
     ap.add_argument("--out", type=Path, default=None, help="write the tables as JSON here")
     a = ap.parse_args()
     torch.set_num_threads(1)
     powers = [float(p) for p in a.powers.split(",")]
-    results = {s: check(a.run, s, powers, a.draws) for s in a.splits.split(",")}
+    results = {s: check(a.run, s, powers, a.draws, a.dataset) for s in a.splits.split(",")}
     print(markdown(results))
     if a.out:
-        atomic_write_text(a.out, json.dumps({"run": str(a.run), "draws": a.draws, "results": results}, indent=1))
+        atomic_write_text(a.out, json.dumps({"run": str(a.run), "dataset": a.dataset and str(a.dataset), "draws": a.draws,
+                                             "results": results}, indent=1))
 
 
 if __name__ == "__main__":
