@@ -39,12 +39,17 @@ def channel_latents(model, batch, cols: list[int]) -> dict[int, torch.Tensor]:
     return out
 
 
-def confidence_weights(model, batch, z: dict[int, torch.Tensor], want: str, power: float) -> torch.Tensor:
-    """(B, C) weights ∝ sigma(want | c)^-power over the given channels c (rows sum to 1)."""
-    cols = list(z)
-    sigma = torch.stack([model.decode(z[c], batch.tgt_t, [want])[want][1].flatten(1).mean(1) for c in cols], 1)  # (B, k)
+def own_sigmas(model, batch, z: dict[int, torch.Tensor], want: str) -> torch.Tensor:
+    """(B, k) sigma(want | c): the mean predicted std (normalised) of `want` from each given channel
+    c's own latent, in the order of z."""
+    return torch.stack([model.decode(z[c], batch.tgt_t, [want])[want][1].flatten(1).mean(1) for c in z], 1)
+
+
+def confidence_weights(sigma: torch.Tensor, cols: list[int], n_channels: int, power: float) -> torch.Tensor:
+    """(B, C) weights ∝ sigma^-power over the given channels `cols` (sigma (B, k) in their order;
+    rows sum to 1, zero elsewhere)."""
     p = sigma ** -power
-    w = torch.zeros_like(batch.weights)
+    w = torch.zeros(sigma.shape[0], n_channels, dtype=sigma.dtype)
     w[:, cols] = p / p.sum(1, keepdim=True)
     return w
 
@@ -66,7 +71,9 @@ def check(run: Path, split: str, powers: list[float], draws: int, dataset: Path 
             rows = batch.present[:, cols].bool().all(dim=1).numpy()
             z = channel_latents(model, batch, cols)
             for w in want:
-                schemes = {"equal": batch.weights, **{f"p={p:g}": confidence_weights(model, batch, z, w, p) for p in powers}}
+                sigma = own_sigmas(model, batch, z, w)  # once per wanted channel, shared by every power
+                schemes = {"equal": batch.weights,
+                           **{f"p={p:g}": confidence_weights(sigma, cols, len(names), p) for p in powers}}
                 for name, weights in schemes.items():
                     latent = sum(weights[:, c:c + 1] * z[c] for c in cols)
                     err = rms_errors(model.decode(latent, batch.tgt_t, [w]), batch, ev.channels, ev.norm, rows)

@@ -225,7 +225,7 @@ def test_blend_weight_checks_blend_the_models_own_latents():
     from conftest import REPO
 
     sys.path.insert(0, str(REPO / "scripts"))
-    from blend_weight_checks import channel_latents, confidence_weights
+    from blend_weight_checks import channel_latents, confidence_weights, own_sigmas
 
     ro = _rollouts(["object", "outcome"])
     s = _sampler(ro)
@@ -238,8 +238,9 @@ def test_blend_weight_checks_blend_the_models_own_latents():
         z = channel_latents(model, b, cols)
         blended = sum(b.weights[:, c:c + 1] * z[c] for c in cols)
         assert torch.allclose(blended, model.encode(b.image, b.obs_t, b.obs_y, b.obs_mask, b.weights), atol=1e-6)
-        w = confidence_weights(model, b, z, "effect", 2.0)
         sigma = torch.stack([model.decode(z[c], b.tgt_t, ["effect"])["effect"][1].flatten(1).mean(1) for c in cols], 1)
+        assert torch.equal(own_sigmas(model, b, z, "effect"), sigma)
+        w = confidence_weights(sigma, cols, len(model.names), 2.0)
         pred = model.decode(blended, b.tgt_t, ["effect"])
     assert torch.allclose(w.sum(1), torch.ones(len(w))) and (w[:, model.names.index("effect")] == 0).all()
     surer = sigma.argmin(1)
