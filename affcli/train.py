@@ -29,7 +29,7 @@ from affcli import checkpoint, distributed, threads
 from affcli.data.normalize import Normalizer
 from affcli.data.sampler import Sampler
 from affcli.data.sources import DataSource, source_tuples
-from affcli.data.tuples import load_rollouts, select_objects
+from affcli.data.tuples import Rollouts, load_rollouts, select_objects
 from affcli.errors import InputError
 from affcli.evaluation.calibration import fit_maps
 from affcli.evaluation.evaluator import Evaluator, ambiguity_thresholds, feasibility_thresholds, tuple_latents
@@ -159,7 +159,14 @@ def new_record(dataset: Path, mcfg: ModelConfig, tcfg: TrainConfig, kind: str = 
     fit = "train"
     # carve validation rows for checkpoint selection, when the split has enough; the nearest-neighbour
     # index is not trained, so there is nothing to select, and it indexes every training rollout
-    if tcfg.val_every and kind != KNN:
+    if tcfg.val_objects and kind != KNN:  # whole objects: the user named them, so an empty side is an error
+        carved = replace(src, val_objects=validation_objects(ro, tcfg.val_objects, chosen))
+        val_rows = ro.val_mask(0, carved.val_objects) & train_mask
+        if not (train_mask & ~val_rows).any():
+            raise InputError(f"train.val_objects {list(tcfg.val_objects)} leave no object to train on")
+        src, fit = carved, "fit"
+        train_rows = np.flatnonzero(train_mask & ~val_rows)
+    elif tcfg.val_every and kind != KNN:
         carved = replace(src, val_every=tcfg.val_every)
         val_rows = ro.val_mask(tcfg.val_every) & train_mask
         if val_rows.any() and (train_mask & ~val_rows).any():
@@ -180,6 +187,18 @@ def new_record(dataset: Path, mcfg: ModelConfig, tcfg: TrainConfig, kind: str = 
         objects=[o["name"] for o in ro.manifest["objects"]], outcomes=list(ro.manifest["outcomes"]),
         baseline=(baseline or BaselineConfig()).validate() if kind == CONCAT else None,
     )
+
+
+def validation_objects(ro: Rollouts, names: tuple[str, ...], chosen: list[int] | None) -> list[int]:
+    """Indices of the validation objects `names` (names or families): training objects of the store,
+    and among the run's --objects when it has them."""
+    idx = select_objects(ro.manifest["objects"], list(names))
+    test = [ro.manifest["objects"][i]["name"] for i in idx if not ro.train_mask()[ro.object == i].any()]
+    if test:
+        raise InputError(f"train.val_objects: {test} have no training rollouts (held-out objects are the test split)")
+    if chosen is not None and not set(idx) <= set(chosen):
+        raise InputError(f"train.val_objects {list(names)} must be among --objects")
+    return idx
 
 
 # -- the loop ------------------------------------------------------------------------------------------

@@ -51,6 +51,12 @@ def test_val_rows_come_from_training_rows_of_every_group():
     assert not ro.val_mask(100).any()  # groups smaller than `every` give none: no tuple loses an agent
 
 
+def test_whole_validation_objects_are_every_training_row_of_them():
+    ro = _rollouts(["object", "outcome"])
+    assert np.array_equal(ro.val_mask(0, [1]), ro.train_mask() & (ro.object == 1))
+    assert np.array_equal(ro.val_mask(4, [1]), ro.val_mask(0, [1]))  # the rollout carve is not applied
+
+
 def test_single_rollout_tuples_give_every_kth_rollout_of_each_object():
     ro = _rollouts(["rollout"])
     val = ro.val_mask(4)

@@ -1,6 +1,7 @@
-"""`affcli collect --engine ray`: the same data as the local pool, to the bit, on a local Ray cluster;
-a worker killed mid-run is retried and the driver killed mid-run resumes, both with the same data;
-Ctrl-C exits 130; without Ray, or with an unreachable cluster, one message and exit 2."""
+"""`affcli collect --engine ray`: the same data as the local pool, to the bit, on a local Ray cluster,
+through a worker killed mid-run (retried) and the driver killed mid-run (resumed), and through
+Ctrl-C (exit 130, resumed): each run ends equal to the local pool's store (an uninterrupted run is the
+rows these runs commit before and after the stop, so it has no test of its own). Without Ray, or with an unreachable cluster, one message and exit 2."""
 
 import contextlib
 import json
@@ -78,13 +79,6 @@ def local(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("local") / "local.zarr"
     run_cli(*ARGS, "--out", str(out), "-j", "2", check_rc=0)
     return out
-
-
-def test_ray_engine_gives_the_local_pools_data(local, tmp_path):
-    out = tmp_path / "ray.zarr"
-    res = run_cli(*ARGS, "--out", str(out), "--engine", "ray", check_rc=0)
-    assert "60 rollouts" in res.stdout
-    _same(local, out)
 
 
 def test_killed_worker_is_retried_and_killed_driver_resumes(local, tmp_path):

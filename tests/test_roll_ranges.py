@@ -14,7 +14,8 @@ from conftest import run_cli
 pytestmark = pytest.mark.heavy  # a real collection: not in the fast tier
 
 SEED = 20261213
-K = 2  # rollouts per (action, direction, object): the pose noise differs between them
+K = 1  # rollouts per (action, direction, object): 81 rollouts, each with its own pose noise (K = 2 took
+# the suite 50 s and tested no further rule)
 # bounds documented in docs/scenarios.md (roll): the largest tick-averaged hand-object normal force
 # and the deepest overlap of the object with the table in any rollout
 MAX_FORCE = 40.0  # N

@@ -35,6 +35,7 @@ def test_best_checkpoint_is_the_lowest_validation_error_and_resume_goes_on_from_
     assert val.any() and not (val & ~ro.train_mask()).any()
     meta = json.loads((run / "best" / "meta.json").read_text())
     assert meta["sources"][0]["rows"] == "fit" and meta["eval_sets"]["val"]["rows"] == "val"
+    _whole_validation_objects(data)
     # resuming continues from the newest checkpoint (step 300), not from the best
     assert checkpoint.resolve(run, newest=True).name == "ckpt-00000300"
     run_cli("train", str(data), "--out", str(run), "--steps", "400", "--resume", "-q", check_rc=0)
@@ -69,3 +70,33 @@ def test_best_checkpoint_is_the_lowest_validation_error_and_resume_goes_on_from_
     assert out.recalibrated and not raw.recalibrated
     assert np.allclose(out.std, expect, rtol=1e-4) and np.allclose(out.mean, raw.mean)
     assert out.mean_std_norm == raw.mean_std_norm and out.ambiguous == raw.ambiguous
+
+
+def _whole_validation_objects(data):
+    """train.val_objects: the validation rows are every training rollout of the named objects, none
+    of which is trained on (or fits the normalisation); the rollout carve is not applied then."""
+    import numpy as np
+
+    from affcli.data.normalize import Normalizer
+    from affcli.data.sources import source_tuples
+    from affcli.data.tuples import load_rollouts
+    from affcli.model.config import ModelConfig, TrainConfig
+    from affcli.train import new_record
+
+    ro = load_rollouts(data)
+    cube = ro.manifest["objects"].index(next(o for o in ro.manifest["objects"] if o["name"] == "cube"))
+    rec = new_record(data, ModelConfig(), TrainConfig(val_objects=("cube",)).validate())
+    assert rec.sources[0].rows == "fit" and rec.eval_sets["val"].val_objects == [cube]
+    cache: dict = {}
+
+    def rows(src):  # the store rows of a set's tuples (members is -1 padded)
+        m = source_tuples(src, cache).members
+        return np.unique(m[m >= 0])
+
+    val, fit = rows(rec.eval_sets["val"]), rows(rec.sources[0])
+    assert set(ro.object[val]) == {cube} and cube not in set(ro.object[fit])
+    assert np.array_equal(np.sort(val), np.flatnonzero(ro.train_mask() & (ro.object == cube)))
+    assert not set(val) & set(np.flatnonzero(~ro.train_mask()))  # never a held-out row
+    assert rec.norm.to_json() == Normalizer.fit(ro, fit).to_json()
+    carved = new_record(data, ModelConfig(), TrainConfig().validate())  # the default: every 10th rollout, all objects
+    assert set(ro.object[rows(carved.sources[0])]) > {cube}

@@ -28,6 +28,7 @@ def train(
     time: bool = typer.Option(True, "--time/--no-time", help="baseline-concat: append the step's time features to its input."),
     threads: Optional[int] = typer.Option(None, "--threads", min=0, help="torch CPU threads (0 = one per free core, re-measured every 5 s; the default). Also on --resume."),
     objects: Optional[list[str]] = typer.Option(None, "--objects", help="Train on these objects only (names or families, e.g. roll's cylinder); repeatable."),
+    val_objects: Optional[list[str]] = typer.Option(None, "--val-objects", help="Keep these training objects (names or families) out of training as the validation rows, for the checkpoint and std map chosen on unseen objects; repeatable (train.val_objects)."),
     ddp: int = typer.Option(1, "--ddp", min=1, help="Data-parallel training in N processes on this machine (gloo on CPU, nccl on GPUs), as `torchrun --nproc-per-node N -m affcli train …` does; --batch-size is the batch of all N together; a resumed run needs the same N."),
 ) -> None:
     from affcli import distributed
@@ -50,7 +51,9 @@ def train(
     for name, value in (("steps", steps), ("batch_size", batch_size), ("lr", lr), ("seed", seed)):
         if value is not None:
             setattr(tcfg, name, value)
-    if resume and any(v is not None for v in (batch_size, lr, seed, config)):
+    if val_objects:
+        tcfg.val_objects = tuple(o.strip() for item in val_objects for o in item.split(",") if o.strip())
+    if resume and any(v is not None for v in (batch_size, lr, seed, config, val_objects)):
         typer.echo("affcli: --resume continues with the run's own configuration; only --steps is taken from the command line", err=True)
     check_kind(model)
     names = [o for item in objects or [] for o in item.split(",") if o.strip()] or None

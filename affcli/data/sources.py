@@ -35,8 +35,9 @@ class DataSource:
     """Rows of one dataset store: its training split, its held-out split or all of it, checked
     against the manifest hash it had when the run started; `objects` (indices) restricts the
     training rows to a subset of objects; `weight` is its share of each training batch. Rows "val" are the
-    validation rows carved from the training split (Rollouts.val_mask, every `val_every`-th rollout
-    of a group) and "fit" the training rows without them."""
+    validation rows carved from the training split (Rollouts.val_mask: every `val_every`-th rollout
+    of a group, or every training rollout of the objects `val_objects`) and "fit" the training rows
+    without them."""
 
     path: str
     hash: str | None = None
@@ -44,6 +45,7 @@ class DataSource:
     weight: float | None = None  # training sources only
     objects: list[int] | None = None
     val_every: int = 0  # rows "fit" / "val": the validation carve (0: no validation rows)
+    val_objects: list[int] | None = None  # rows "fit" / "val": whole objects (indices) as the carve instead
 
     def to_json(self) -> dict[str, Any]:
         out: dict[str, Any] = {"path": self.path, "hash": self.hash}
@@ -54,6 +56,8 @@ class DataSource:
         out["objects"] = self.objects
         if self.val_every:
             out["val_every"] = self.val_every
+        if self.val_objects:
+            out["val_objects"] = self.val_objects
         return out
 
     @classmethod
@@ -61,10 +65,11 @@ class DataSource:
         rows = obj.get("rows")
         if rows is not None and rows not in ROWS:
             raise ValueError(f"rows must be one of {ROWS}, got {rows!r}")
-        objects = obj.get("objects")
+        objects, val_objects = obj.get("objects"), obj.get("val_objects")
         return cls(str(obj["path"]), obj.get("hash"), rows,
                    None if obj.get("weight") is None else float(obj["weight"]),
-                   None if objects is None else [int(o) for o in objects], int(obj.get("val_every", 0)))
+                   None if objects is None else [int(o) for o in objects], int(obj.get("val_every", 0)),
+                   None if val_objects is None else [int(o) for o in val_objects])
 
     def with_rows(self, rows: str, weight: float | None = None) -> DataSource:
         return replace(self, rows=rows, weight=weight)
@@ -94,7 +99,7 @@ def source_tuples(src: DataSource, cache: dict, strict: bool = True) -> TupleSet
     rows = src.rows or "train"
     train = ro.train_mask()
     if rows in ("fit", "val"):  # the carve is computed only for the sets that use it
-        val = ro.val_mask(src.val_every)
+        val = ro.val_mask(src.val_every, src.val_objects)
         mask = train & ~val if rows == "fit" else val
     else:
         mask = {"train": train, "test": ~train, "all": np.ones(ro.n, bool)}[rows]

@@ -55,14 +55,17 @@ class Rollouts:
             mask &= self.extras["split"].reshape(self.n) == 0
         return mask
 
-    def val_mask(self, every: int) -> np.ndarray:
+    def val_mask(self, every: int, objects: list[int] | None = None) -> np.ndarray:
         """(N,) bool: the validation rows carved from the training split for checkpoint selection
-        (never the held-out objects). Training rows are grouped by object, agent and the tuple keys
+        (never the held-out objects). With `objects` (indices): every training row of those objects,
+        and `every` is not used. Otherwise training rows are grouped by object, agent and the tuple keys
         other than "rollout"; within each group, in row order, every `every`-th row (the every-th,
         2·every-th, ...) is validation. A group of fewer than `every` rows gives none, so a tuple never
         loses an agent it has only a few rollouts of; a scenario whose tuples are single rollouts
         (move) gives up every `every`-th rollout of each object (unseen targets of seen objects).
         every = 0: no validation rows."""
+        if objects:
+            return self.train_mask() & np.isin(self.object, objects)
         mask = np.zeros(self.n, bool)
         if every <= 0:
             return mask

@@ -111,6 +111,10 @@ class TrainConfig:
     # validation: every val_every-th training rollout of a group (Rollouts.val_mask) is kept out of
     # training; the run's `best` checkpoint is the one with the lowest validation error (0 = none)
     val_every: int = 10
+    # or whole training objects (names or families) kept out as the validation rows instead: the
+    # checkpoint, the std map and the other choices made on them are then made for objects the model
+    # has not seen, as the held-out objects are (the carve above judges seen objects' other rollouts)
+    val_objects: tuple[str, ...] = ()
     # the object image of a training sample comes from a random rollout of the same object, not from
     # the rollout that gives the effect: its start-pose noise must not name the rollout (Sampler.draw)
     image_of_object: bool = True
@@ -145,6 +149,7 @@ class TrainConfig:
                               f"train.lr_final in [0, 1]; got {self.warmup_steps}, {self.lr_decay!r}, {self.lr_final}")
         if not 0 <= self.final_obs_prob <= 1:
             raise ConfigError(f"train.final_obs_prob must be in [0, 1], got {self.final_obs_prob}")
+        self.val_objects = tuple(str(v) for v in self.val_objects)
         if self.val_every < 0 or self.val_every == 1:
             raise ConfigError(f"train.val_every must be 0 (no validation) or ≥ 2, got {self.val_every}")
         if not 0 < self.keep_prob <= 1:
@@ -199,13 +204,15 @@ def _check_type(where: str, key: str, value, default) -> None:
         ok = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
     elif isinstance(default, str):
         ok = isinstance(value, str)
+    elif isinstance(default, tuple) and not default:  # a list of names (TrainConfig.val_objects)
+        ok = isinstance(value, list | tuple) and all(isinstance(v, str) for v in value)
     elif isinstance(default, tuple):
         ok = (isinstance(value, list | tuple) and len(value) == len(default)
               and all(isinstance(v, int) and not isinstance(v, bool) for v in value))
     else:
         ok = True
     if not ok:
-        want = ("a list of %d integers" % len(default) if isinstance(default, tuple)
+        want = ("a list of names" if default == () else "a list of %d integers" % len(default) if isinstance(default, tuple)
                 else "a finite number" if isinstance(default, float) else "true or false" if isinstance(default, bool)
                 else "an integer" if isinstance(default, int) else "a string")
         raise ConfigError(f"{where}: {key} must be {want}, got {value!r}")
