@@ -124,7 +124,9 @@ def layout(name: str, cfg: dict, seed: int):
 _W: dict = {}
 
 
-def _worker_init(name: str, cfg: dict, pool_worker: bool = False) -> None:
+def _worker_init(name: str, cfg: dict, pool_worker: bool = False, learnt: dict | None = None) -> None:
+    """A worker's world, agents and scenario; `learnt`: what the collection's preflight computed
+    that the scenario's `adopt` takes instead of computing it again."""
     from affcli.sim.control import AgentFactory
     from affcli.sim.world import World
 
@@ -136,6 +138,8 @@ def _worker_init(name: str, cfg: dict, pool_worker: bool = False) -> None:
     _W["agents"] = AgentFactory(_W["world"])
     _W["mod"] = scenarios.module(name)
     _W["cfg"] = cfg
+    if learnt:
+        _W["mod"].adopt(learnt)
 
 
 def _worker_run(job: tuple[int, dict, int]) -> dict[str, np.ndarray]:
@@ -169,14 +173,14 @@ def _worker_run(job: tuple[int, dict, int]) -> dict[str, np.ndarray]:
     return row
 
 
-def _ray_rollout(name: str, cfg: dict, job: tuple[int, dict, int]) -> dict[str, np.ndarray]:
+def _ray_rollout(name: str, cfg: dict, job: tuple[int, dict, int], learnt: dict | None = None) -> dict[str, np.ndarray]:
     """One rollout as a Ray task. A Ray worker process runs many tasks, perhaps of several
     collections: it builds its world once per (scenario, config) and keeps it for the next task."""
     key = (name, json.dumps(cfg, sort_keys=True, default=str))
     if _W.get("key") != key:
         if "world" in _W:
             _W.pop("world").close()
-        _worker_init(name, cfg)
+        _worker_init(name, cfg, learnt=learnt)
         _W["key"] = key
     return _worker_run(job)
 
@@ -207,7 +211,7 @@ def collect(cc: CollectConfig, progress: bool = True):
     check_engine(cc.engine, cc.address)  # Ray missing or --address without it: refused before anything is written
     cfg = scenario_config(cc)
     manifest, arrays, items = layout(cc.scenario, cfg, cc.seed)
-    _preflight(cc.scenario, cfg)  # what can refuse the collection does so before the store is touched
+    learnt = _preflight(cc.scenario, cfg)  # what can refuse the collection does so before the store is touched
     # demonstrations (move --demos) default to their own store, never over the robot rollouts
     out = Path(cc.out) if cc.out is not None else default_out(cc.scenario + ("-demos" if cfg.get("demos") else ""))
     # the engine is reached before the store is touched: an unreachable cluster leaves nothing behind
@@ -216,29 +220,30 @@ def collect(cc: CollectConfig, progress: bool = True):
         start = store.committed
         jobs = [(i, items[i], item_seed(cc.seed, i)) for i in range(start, len(items))]
         if jobs:
-            with _results(cc, cfg, jobs, ray) as results:
+            with _results(cc, cfg, jobs, ray, learnt) as results:
                 _commit(store, cc.scenario, results, progress, start, len(items))
         if not store.complete:
             store.finalize()
     return store
 
 
-def _preflight(name: str, cfg: dict) -> None:
+def _preflight(name: str, cfg: dict) -> dict | None:
     """A scenario's checks that need the simulator (e.g. move: whether its calibrated strikes reach
     every target), run here in a world of their own: a refusal (ConfigError) then leaves no store
-    behind and never replaces one (--overwrite). Scenarios without `preflight` need none."""
+    behind and never replaces one (--overwrite). Scenarios without `preflight` need none. Returns
+    what the checks learnt that the workers can adopt (move: its calibrations)."""
     from affcli.sim.control import AgentFactory
     from affcli.sim.world import World
 
     mod = scenarios.module(name)
     if not hasattr(mod, "preflight"):
-        return
+        return None
     with World() as world:
-        mod.preflight(world, cfg, AgentFactory(world).load)
+        return mod.preflight(world, cfg, AgentFactory(world).load)
 
 
 @contextlib.contextmanager
-def _results(cc: CollectConfig, cfg: dict, jobs: list[tuple[int, dict, int]], ray=None):
+def _results(cc: CollectConfig, cfg: dict, jobs: list[tuple[int, dict, int]], ray=None, learnt: dict | None = None):
     """An iterator over the jobs' rows in plan order: Ray tasks when `ray` is given, else local worker
     processes, which are stopped when the block exits."""
     if ray is not None:
@@ -247,18 +252,18 @@ def _results(cc: CollectConfig, cfg: dict, jobs: list[tuple[int, dict, int]], ra
         # --workers caps the rollouts running at once; by default twice the cluster's CPUs are
         # queued, so no CPU idles while a late result holds up the plan-order commit
         in_flight = cc.workers or 2 * cluster_cpus(ray)
-        yield ordered_map(ray, _ray_rollout, ((cc.scenario, cfg, job) for job in jobs), in_flight)
+        yield ordered_map(ray, _ray_rollout, ((cc.scenario, cfg, job, learnt) for job in jobs), in_flight)
         return
     workers = max(1, min(cc.workers or os.cpu_count() or 1, len(jobs)))
     if workers == 1:
-        _worker_init(cc.scenario, cfg)
+        _worker_init(cc.scenario, cfg, learnt=learnt)
         try:
             yield map(_worker_run, jobs)
         finally:  # the in-process worker: disconnect its PyBullet client
             _W.pop("world").close()
             _W.clear()
         return
-    pool = mp.get_context("spawn").Pool(workers, initializer=_worker_init, initargs=(cc.scenario, cfg, True))
+    pool = mp.get_context("spawn").Pool(workers, initializer=_worker_init, initargs=(cc.scenario, cfg, True, learnt))
     try:
         yield pool.imap(_worker_run, jobs, chunksize=1)  # results arrive in plan order
     finally:

@@ -127,18 +127,19 @@ def tiny_record():
                      {"train": src.with_rows("train"), "test": src.with_rows("test")}, ["a", "b"], ["inserted"])
 
 
-# Seconds each test file took on two xdist workers (`pytest -n 2 --dist loadfile --durations=0`,
-# summed per file, 2026-12-17). The README's command hands whole files to the two workers; xdist would
+# Seconds each test file took on two xdist workers (`pytest -n 2 --dist loadfile --junitxml=F`, its
+# test times summed per file, 2026-12-17 afternoon). The README's command hands whole files to the two workers; xdist would
 # send the files with the most tests first, which left the one-test files that train for a minute
 # (test_selection, test_ambiguity) to the end, one worker idle beside them. Longest first instead
 # (xdist's own reordering is turned off below). Only the order depends on these figures: a
 # stale one costs balance, never a result; files not listed run last, in collection order.
 FILE_SECONDS = {
-    "test_eval_report.py": 158, "test_model.py": 158, "test_ray_engine.py": 135, "test_imitate.py": 118,
-    "test_reliability.py": 96, "test_execute.py": 95, "test_ambiguity.py": 91, "test_move_ranges.py": 76,
-    "test_selection.py": 52, "test_move.py": 49, "test_new_agent.py": 45, "test_ensemble.py": 42,
-    "test_ddp.py": 37, "test_roll_ranges.py": 33, "test_collect_resume.py": 26, "test_bad_input.py": 25,
-    "test_roll.py": 17, "test_dataset_import.py": 13, "test_grasp_ranges.py": 12, "test_robots.py": 8,
+    "test_model.py": 143, "test_eval_report.py": 115, "test_ray_engine.py": 107, "test_imitate.py": 95,
+    "test_reliability.py": 85, "test_execute.py": 79, "test_move_ranges.py": 76, "test_ambiguity.py": 67,
+    "test_selection.py": 53, "test_ddp.py": 52, "test_ensemble.py": 49, "test_new_agent.py": 48,
+    "test_bad_input.py": 47, "test_collect_resume.py": 38, "test_move.py": 35, "test_roll_ranges.py": 25,
+    "test_roll.py": 20, "test_grasp_ranges.py": 19, "test_dataset_import.py": 12, "test_dataset_tools.py": 9,
+    "test_robots.py": 7, "test_collect_options.py": 6, "test_insert_ranges.py": 5,
 }
 
 

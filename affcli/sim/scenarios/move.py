@@ -455,10 +455,19 @@ def calibration(world, cfg: dict, obj: dict, agents, demo: bool) -> Calibration:
     return _calibrated(world, cfg, obj, "strike", cfg["motion"]["calibration_strokes"], strike)
 
 
-def preflight(world, cfg: dict, agents) -> None:
+def preflight(world, cfg: dict, agents) -> dict:
     """Before a collection touches its store (collect._preflight): the target range is refused here,
-    not after an empty store was created."""
+    not after an empty store was created. Returns the calibrations the check learnt, which every
+    worker process would otherwise learn again (`adopt`)."""
     check_reach(world, cfg, agents, bool(cfg.get("demos")))
+    return dict(_calibrations)
+
+
+def adopt(learnt: dict) -> None:
+    """A worker process takes the calibrations its collection's preflight learnt: pure functions of
+    the config (`_calibrated`'s key), so the rollouts are the same bit for bit, without each worker
+    spending the calibration's strikes again (seconds per rollable object)."""
+    _calibrations.update(learnt)
 
 
 def check_reach(world, cfg: dict, agents, demo: bool) -> None:
