@@ -47,12 +47,56 @@ def set_path(obj, path: tuple, value):
     return obj
 
 
-def run_cli(*args: str, check_rc: int | None = None, timeout: float = 300, **kw) -> subprocess.CompletedProcess:
-    """Run `affcli ARGS` in a fresh interpreter, as a user's shell would."""
-    proc = subprocess.run(
-        [sys.executable, "-c", "from affcli.cli.app import main; main()", *args],
-        capture_output=True, text=True, timeout=timeout, cwd=kw.pop("cwd", REPO), **kw,
-    )
+# the commands whose start imports torch (about 2 s): run_cli forks them from a pre-imported
+# interpreter (tests/cli_server.py) unless the test needs a fresh one
+TORCH_COMMANDS = {"train", "eval", "query", "transfer", "imitate", "execute", "ensemble", "report"}
+
+
+class _CliServer:
+    """This test process's tests/cli_server.py, started on first use."""
+
+    proc: subprocess.Popen | None = None
+
+    @classmethod
+    def run(cls, args: tuple[str, ...], cwd: Path, timeout: float) -> subprocess.CompletedProcess:
+        import json
+        import select
+        import tempfile
+
+        if cls.proc is None or cls.proc.poll() is not None:
+            cls.proc = subprocess.Popen([sys.executable, str(REPO / "tests" / "cli_server.py")], cwd=REPO, text=True,
+                                        stdin=subprocess.PIPE, stdout=subprocess.PIPE)
+        with tempfile.TemporaryDirectory() as tmp:
+            out, err = Path(tmp) / "stdout", Path(tmp) / "stderr"
+            out.touch()
+            err.touch()
+            req = {"args": list(args), "cwd": str(cwd), "env": dict(os.environ), "stdout": str(out), "stderr": str(err)}
+            cls.proc.stdin.write(json.dumps(req) + "\n")
+            cls.proc.stdin.flush()
+            pid = json.loads(cls.proc.stdout.readline())["pid"]
+            ready, _, _ = select.select([cls.proc.stdout], [], [], timeout)
+            if not ready:  # as subprocess.run's timeout: the command is killed
+                os.kill(pid, 9)
+                cls.proc.stdout.readline()
+                raise subprocess.TimeoutExpired(args, timeout, out.read_text(), err.read_text())
+            rc = json.loads(cls.proc.stdout.readline())["rc"]
+            return subprocess.CompletedProcess(list(args), rc, out.read_text(), err.read_text())
+
+
+def run_cli(*args: str, check_rc: int | None = None, timeout: float = 300, fresh: bool = False,
+            **kw) -> subprocess.CompletedProcess:
+    """Run `affcli ARGS` as a user's shell would: in a fresh interpreter, or, for a command that
+    imports torch, in a child forked from one that has imported it (tests/cli_server.py says what
+    that child shares with its siblings). fresh=True, or an explicit env, always starts a new one."""
+    cwd = kw.pop("cwd", REPO)
+    fresh = fresh or os.environ.get("AFFCLI_TEST_FRESH") == "1"  # every command in a new interpreter
+    if args and args[0] in TORCH_COMMANDS and not fresh and not kw:
+        proc = _CliServer.run(args, Path(cwd), timeout)
+    else:
+        proc = subprocess.run(
+            [sys.executable, "-c", "from affcli.cli.app import main; main()", *args],
+            capture_output=True, text=True, timeout=timeout, cwd=cwd, **kw,
+        )
     if check_rc is not None:
         assert proc.returncode == check_rc, f"rc={proc.returncode}\nstdout:{proc.stdout}\nstderr:{proc.stderr}"
     return proc

@@ -80,9 +80,11 @@ def test_resume_is_bit_for_bit(small_insert, tiny_config, tmp_path):
 
     straight, split = tmp_path / "straight", tmp_path / "split"
     common = ["--config", str(tiny_config), "-q"]
-    run_cli("train", str(small_insert), "--out", str(straight), "--steps", "40", *common, check_rc=0)
-    run_cli("train", str(small_insert), "--out", str(split), "--steps", "20", *common, check_rc=0)
-    run_cli("train", str(small_insert), "--out", str(split), "--steps", "40", "--resume", *common, check_rc=0)
+    # fresh interpreters, each with its own str hash seed: an order that depends on it (a resumed run
+    # once saw its evaluation sets in another order) must show here (tests/cli_server.py)
+    run_cli("train", str(small_insert), "--out", str(straight), "--steps", "40", *common, check_rc=0, fresh=True)
+    run_cli("train", str(small_insert), "--out", str(split), "--steps", "20", *common, check_rc=0, fresh=True)
+    run_cli("train", str(small_insert), "--out", str(split), "--steps", "40", "--resume", *common, check_rc=0, fresh=True)
     a = load_file(straight / "ckpt-00000040" / "model.safetensors")
     b = load_file(split / "ckpt-00000040" / "model.safetensors")
     assert a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)
