@@ -193,7 +193,8 @@ def validation_objects(ro: Rollouts, names: tuple[str, ...], chosen: list[int] |
     """Indices of the validation objects `names` (names or families): training objects of the store,
     and among the run's --objects when it has them."""
     idx = select_objects(ro.manifest["objects"], list(names))
-    test = [ro.manifest["objects"][i]["name"] for i in idx if not ro.train_mask()[ro.object == i].any()]
+    train = ro.train_mask()
+    test = [ro.manifest["objects"][i]["name"] for i in idx if not train[ro.object == i].any()]
     if test:
         raise InputError(f"train.val_objects: {test} have no training rollouts (held-out objects are the test split)")
     if chosen is not None and not set(idx) <= set(chosen):
