@@ -105,8 +105,8 @@ def run_cli(*args: str, check_rc: int | None = None, timeout: float = 300, fresh
 @pytest.fixture
 def cli(capfd):
     """`affcli ARGS` in this process, with run_cli's return code and output: for the cases that fail
-    at once (bad input), which would otherwise pay an interpreter's start-up with torch (about 2 s)
-    each. What must behave as in a shell (Ctrl-C, kills, whole runs) stays with run_cli; the corpus of
+    at once (bad input), which would otherwise pay a process each (a fresh interpreter with torch,
+    2-3 s, or a child of the fork server, about 0.5 s). What must behave as in a shell (Ctrl-C, kills, whole runs) stays with run_cli; the corpus of
     tests/test_bad_input.py checks in-process runs the same way."""
     from affcli.cli.app import run
 
