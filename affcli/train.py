@@ -157,18 +157,18 @@ def new_record(dataset: Path, mcfg: ModelConfig, tcfg: TrainConfig, kind: str = 
                          + (" or not among --objects)" if objects else ")"))
     src = DataSource.of(ro, chosen)
     fit = "train"
-    # carve validation rows for checkpoint selection, when the split has enough; the nearest-neighbour
-    # index is not trained, so there is nothing to select, and it indexes every training rollout
-    if tcfg.val_objects and kind != KNN:  # whole objects: the user named them, so an empty side is an error
+    # carve validation rows for checkpoint selection (whole objects, or every val_every-th rollout
+    # when the split has enough); the nearest-neighbour index is not trained, so there is nothing to
+    # select, and it indexes every training rollout
+    carved = None
+    if tcfg.val_objects and kind != KNN:
         carved = replace(src, val_objects=validation_objects(ro, tcfg.val_objects, chosen))
-        val_rows = ro.val_mask(0, carved.val_objects) & train_mask
-        if not (train_mask & ~val_rows).any():
-            raise InputError(f"train.val_objects {list(tcfg.val_objects)} leave no object to train on")
-        src, fit = carved, "fit"
-        train_rows = np.flatnonzero(train_mask & ~val_rows)
     elif tcfg.val_every and kind != KNN:
         carved = replace(src, val_every=tcfg.val_every)
-        val_rows = ro.val_mask(tcfg.val_every) & train_mask
+    if carved is not None:
+        val_rows = ro.val_mask(carved.val_every, carved.val_objects) & train_mask  # as source_tuples reads it
+        if tcfg.val_objects and not (train_mask & ~val_rows).any():  # the user named them: an error, not a skip
+            raise InputError(f"train.val_objects {list(tcfg.val_objects)} leave no object to train on")
         if val_rows.any() and (train_mask & ~val_rows).any():
             src, fit = carved, "fit"
             train_rows = np.flatnonzero(train_mask & ~val_rows)

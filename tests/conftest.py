@@ -61,6 +61,7 @@ class _CliServer:
     def run(cls, args: tuple[str, ...], cwd: Path, timeout: float) -> subprocess.CompletedProcess:
         import json
         import select
+        import signal
         import tempfile
 
         if cls.proc is None or cls.proc.poll() is not None:
@@ -76,7 +77,7 @@ class _CliServer:
             pid = json.loads(cls.proc.stdout.readline())["pid"]
             ready, _, _ = select.select([cls.proc.stdout], [], [], timeout)
             if not ready:  # as subprocess.run's timeout: the command is killed
-                os.kill(pid, 9)
+                os.kill(pid, signal.SIGKILL)
                 cls.proc.stdout.readline()
                 raise subprocess.TimeoutExpired(args, timeout, out.read_text(), err.read_text())
             rc = json.loads(cls.proc.stdout.readline())["rc"]
@@ -106,8 +107,9 @@ def run_cli(*args: str, check_rc: int | None = None, timeout: float = 300, fresh
 def cli(capfd):
     """`affcli ARGS` in this process, with run_cli's return code and output: for the cases that fail
     at once (bad input), which would otherwise pay a process each (a fresh interpreter with torch,
-    2-3 s, or a child of the fork server, about 0.5 s). What must behave as in a shell (Ctrl-C, kills, whole runs) stays with run_cli; the corpus of
-    tests/test_bad_input.py checks in-process runs the same way."""
+    2-3 s, or a child of the fork server, about 0.5 s). What must behave as in a shell (Ctrl-C,
+    kills, whole runs) stays with run_cli; the corpus of tests/test_bad_input.py checks in-process
+    runs the same way."""
     from affcli.cli.app import run
 
     def call(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
