@@ -212,7 +212,8 @@ def train_step(s: Session) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
     batch = s.sampler.draw(s.rng, size, tcfg.max_obs, tcfg.n_targets, tcfg.keep_prob,
                            full=s.model.full_trajectories, final_obs_prob=tcfg.final_obs_prob,
                            image_of_object=tcfg.image_of_object, image_targets=tcfg.image_targets,
-                           share_images=tcfg.share_images).to(s.device)
+                           share_images=tcfg.share_images, speed_targets=tcfg.speed_targets,
+                           speed_targets_on=tcfg.speed_targets_on).to(s.device)
     loss, per = s.model.loss(batch)
     for group in s.optimizer.param_groups:
         group["lr"] = lr_at(tcfg, s.step)

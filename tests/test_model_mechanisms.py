@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from affcli.data.normalize import Normalizer
-from affcli.data.sampler import Sampler
+from affcli.data.sampler import Sampler, speed_target_index
 from affcli.data.tuples import Rollouts, build_tuples
 from affcli.model.cnmp import Modes, gaussian_nll, mixture_nll
 from affcli.model.config import Channels
@@ -79,6 +79,28 @@ def test_final_point_observations_are_drawn_at_the_asked_share():
     a0 = s.draw(np.random.default_rng(2), 64, 10, 5, 0.5)
     a1 = s.draw(np.random.default_rng(2), 64, 10, 5, 0.5, final_obs_prob=0.0)
     assert all(torch.equal(a0.obs_t[k], a1.obs_t[k]) for k in a0.obs_t) and torch.equal(a0.weights, a1.weights)
+
+
+def test_speed_targets_land_on_the_fast_part_of_each_samples_own_trajectory_at_the_asked_share():
+    T = 100
+    y = np.zeros((3, T, 2), np.float32)
+    y[0, 40:50, 0] = np.linspace(0.1, 1, 10)
+    y[0, 50:, 0] = 1  # sample 0 moves only over 39..50 (12 grid points)
+    y[1, :, 1] = np.linspace(0, 1, T)  # sample 1 moves at one speed: uniform either way
+    rows = {"object": np.zeros((3, 1, 4, 4), np.float32), "effect": y}  # sample 2 never moves: uniform
+    idx = speed_target_index(rows, ["object", "effect"], T, 20000, 0.5, np.random.default_rng(0))
+    fast = (idx[0, 1] >= 39) & (idx[0, 1] <= 50)
+    assert abs(fast.mean() - (0.5 * 12 / T + 0.5)) < 0.02  # half uniform, half on the stroke
+    for b in (1, 2):
+        counts = np.bincount(idx[b, 1], minlength=T)
+        assert counts.min() > 0.7 * 200 and counts.max() < 1.3 * 200  # 20000 / 100 per point
+    assert idx.min() >= 0 and idx.max() < T
+    plain = speed_target_index(rows, ["object", "effect"], T, 20000, 0.5, np.random.default_rng(0), weighted=[])
+    assert abs(((plain[0, 1] >= 39) & (plain[0, 1] <= 50)).mean() - 12 / T) < 0.01  # a channel left out: uniform
+    # a batch with it still has every target's value at its own time
+    s = _sampler(_rollouts(["object", "outcome"]))
+    b = s.draw(np.random.default_rng(4), 64, 10, 5, 1.0, speed_targets=0.5)
+    assert b.tgt_t["effect"].shape == (64, 5, 1) and float(b.tgt_t["effect"].max()) <= 1.0
 
 
 def test_the_image_of_object_comes_from_the_same_object_but_not_the_anchor():

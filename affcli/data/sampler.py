@@ -39,7 +39,8 @@ class Sampler:
 
     def draw(self, rng: np.random.Generator, batch_size: int, max_obs: int, n_targets: int, keep_prob: float,
              full: bool = False, final_obs_prob: float = 0.0, image_of_object: bool = False,
-             image_targets: int = 0, share_images: bool = False) -> Batch:
+             image_targets: int = 0, share_images: bool = False, speed_targets: float = 0.0,
+             speed_targets_on: str = "all") -> Batch:
         """A training batch: random tuples, random channel subsets, random convex blending weights.
         final_obs_prob: the share of trajectory channels observed at their final point (t = 1) only.
         image_of_object: the object image comes from a random rollout of the anchor's object, not
@@ -47,7 +48,10 @@ class Sampler:
         full: the observations are the whole time grid in order (the next-step baselines read
         given channels step by step); the random stream is the same either way.
         image_targets: k > 0 makes every (B // k)-th sample's image a loss target (Batch.image_targets;
-        strided, so that every source keeps its share); 0 = all. share_images: see _Prepared.gather."""
+        strided, so that every source keeps its share); 0 = all. share_images: see _Prepared.gather.
+        speed_targets: the share of target points drawn in proportion to the sample's own trajectory
+        speed (speed_target_index) rather than uniformly; speed_targets_on: in "all" trajectory
+        channels or in the agents' ("actions") only."""
         parts, keys = [], []
         for s, ((src, _), b) in enumerate(zip(self.sources, _split_counts(batch_size, [w for _, w in self.sources]))):
             if b:
@@ -62,7 +66,11 @@ class Sampler:
         weights = blend_weights(keep, self.agent_cols, rng.random((B, C)) + 1e-3)  # random convex blend
         n_obs = rng.integers(1, max_obs + 1, size=(B, C))
         obs_idx = rng.integers(self.channels.T, size=(B, C, max_obs))
-        tgt_idx = rng.integers(self.channels.T, size=(B, C, n_targets))
+        if speed_targets > 0:  # drawn only then, as final_obs_prob below
+            weighted = [n for n, a in zip(self.names, self.agent_cols) if n != "object" and (a or speed_targets_on == "all")]
+            tgt_idx = speed_target_index(rows, self.names, self.channels.T, n_targets, speed_targets, rng, weighted)
+        else:
+            tgt_idx = rng.integers(self.channels.T, size=(B, C, n_targets))
         if final_obs_prob > 0:  # drawn only then: a run without it keeps the random stream it always had
             final = rng.random((B, C)) < final_obs_prob  # (B, C)
             n_obs = np.where(final, 1, n_obs)
@@ -119,6 +127,29 @@ class Sampler:
 
     def n_tuples(self, ts_index: int = 0) -> int:
         return self.sources[ts_index][0].n
+
+
+def speed_target_index(rows: dict, names: list[str], T: int, n_targets: int, share: float,
+                       rng: np.random.Generator, weighted: list[str] | None = None) -> np.ndarray:
+    """(B, C, n_targets) target time indices, each drawn from p(t) = (1 - share) / T + share * v(t) / sum v,
+    v(t) the speed of the sample's own (normalised) trajectory at grid point t: the mean of the
+    norms of its two neighbouring steps. Only the channels in `weighted` (default: every trajectory
+    channel) are drawn so; the others, a trajectory that does not move, and the object column (no
+    trajectory: indices that nothing reads) get uniform targets."""
+    B = len(next(iter(rows.values())))
+    u = rng.random((B, len(names), n_targets))
+    idx = np.minimum((u * T).astype(np.int64), T - 1)  # uniform: the inverse of a flat CDF
+    for c, name in enumerate(names):
+        if name == "object" or (weighted is not None and name not in weighted):
+            continue
+        step = np.linalg.norm(np.diff(rows[name], axis=1), axis=-1)  # (B, T - 1)
+        v = np.concatenate([step[:, :1], (step[:, 1:] + step[:, :-1]) / 2, step[:, -1:]], axis=1)  # (B, T)
+        total = v.sum(axis=1, keepdims=True)
+        p = (1 - share) / T + share * np.divide(v, total, out=np.full_like(v, 1 / T), where=total > 0)
+        cdf = np.cumsum(p, axis=1)
+        cdf /= cdf[:, -1:]  # (B, T), exactly 1 at the end
+        idx[:, c] = np.minimum((cdf[:, None, :] < u[:, c, :, None]).sum(axis=-1), T - 1)
+    return idx
 
 
 class _Prepared:

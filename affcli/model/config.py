@@ -102,6 +102,13 @@ class TrainConfig:
     lr_final: float = 0.1
     max_obs: int = 10  # observations per trajectory channel: uniform in 1..max_obs per sample
     n_targets: int = 25  # target time points per trajectory channel per sample
+    # the share of those target points drawn in proportion to the trajectory's speed instead of
+    # uniformly (Sampler.draw): a strike's stroke is 4-10 of move's 100 samples and decides how far
+    # the object rolls, so uniform targets rarely land on it (0 = all uniform, the random stream of
+    # the runs before it)
+    speed_targets: float = 0.0
+    # which channels speed_targets applies to: "all" trajectory channels, or the agents' "actions" only
+    speed_targets_on: str = "all"
     keep_prob: float = 0.5  # channel dropping: each present channel is kept with this probability
     # (a sample that would keep none keeps one at random), so every non-empty subset is seen
     # query forms used at run time: with this probability a trajectory channel is observed at its
@@ -149,6 +156,10 @@ class TrainConfig:
                               f"train.lr_final in [0, 1]; got {self.warmup_steps}, {self.lr_decay!r}, {self.lr_final}")
         if not 0 <= self.final_obs_prob <= 1:
             raise ConfigError(f"train.final_obs_prob must be in [0, 1], got {self.final_obs_prob}")
+        if not 0 <= self.speed_targets <= 1:
+            raise ConfigError(f"train.speed_targets must be in [0, 1], got {self.speed_targets}")
+        if self.speed_targets_on not in ("all", "actions"):
+            raise ConfigError(f"train.speed_targets_on must be all or actions, got {self.speed_targets_on!r}")
         self.val_objects = tuple(str(v) for v in self.val_objects)
         if self.val_every < 0 or self.val_every == 1:
             raise ConfigError(f"train.val_every must be 0 (no validation) or ≥ 2, got {self.val_every}")
