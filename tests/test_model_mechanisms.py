@@ -88,14 +88,14 @@ def test_speed_targets_land_on_the_fast_part_of_each_samples_own_trajectory_at_t
     y[0, 50:, 0] = 1  # sample 0 moves only over 39..50 (12 grid points)
     y[1, :, 1] = np.linspace(0, 1, T)  # sample 1 moves at one speed: uniform either way
     rows = {"object": np.zeros((3, 1, 4, 4), np.float32), "effect": y}  # sample 2 never moves: uniform
-    idx = speed_target_index(rows, ["object", "effect"], T, 20000, 0.5, np.random.default_rng(0))
+    idx = speed_target_index(rows, ["object", "effect"], {"effect"}, T, 20000, 0.5, np.random.default_rng(0))
     fast = (idx[0, 1] >= 39) & (idx[0, 1] <= 50)
     assert abs(fast.mean() - (0.5 * 12 / T + 0.5)) < 0.02  # half uniform, half on the stroke
     for b in (1, 2):
         counts = np.bincount(idx[b, 1], minlength=T)
         assert counts.min() > 0.7 * 200 and counts.max() < 1.3 * 200  # 20000 / 100 per point
     assert idx.min() >= 0 and idx.max() < T
-    plain = speed_target_index(rows, ["object", "effect"], T, 20000, 0.5, np.random.default_rng(0), weighted=[])
+    plain = speed_target_index(rows, ["object", "effect"], set(), T, 20000, 0.5, np.random.default_rng(0))
     assert abs(((plain[0, 1] >= 39) & (plain[0, 1] <= 50)).mean() - 12 / T) < 0.01  # a channel left out: uniform
     # a batch with it still has every target's value at its own time
     s = _sampler(_rollouts(["object", "outcome"]))

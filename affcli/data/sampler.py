@@ -67,8 +67,8 @@ class Sampler:
         n_obs = rng.integers(1, max_obs + 1, size=(B, C))
         obs_idx = rng.integers(self.channels.T, size=(B, C, max_obs))
         if speed_targets > 0:  # drawn only then, as final_obs_prob below
-            weighted = [n for n, a in zip(self.names, self.agent_cols) if n != "object" and (a or speed_targets_on == "all")]
-            tgt_idx = speed_target_index(rows, self.names, self.channels.T, n_targets, speed_targets, rng, weighted)
+            weighted = {n for n, a in zip(self.names, self.agent_cols) if n != "object" and (a or speed_targets_on == "all")}
+            tgt_idx = speed_target_index(rows, self.names, weighted, self.channels.T, n_targets, speed_targets, rng)
         else:
             tgt_idx = rng.integers(self.channels.T, size=(B, C, n_targets))
         if final_obs_prob > 0:  # drawn only then: a run without it keeps the random stream it always had
@@ -129,18 +129,18 @@ class Sampler:
         return self.sources[ts_index][0].n
 
 
-def speed_target_index(rows: dict, names: list[str], T: int, n_targets: int, share: float,
-                       rng: np.random.Generator, weighted: list[str] | None = None) -> np.ndarray:
-    """(B, C, n_targets) target time indices, each drawn from p(t) = (1 - share) / T + share * v(t) / sum v,
-    v(t) the speed of the sample's own (normalised) trajectory at grid point t: the mean of the
-    norms of its two neighbouring steps. Only the channels in `weighted` (default: every trajectory
-    channel) are drawn so; the others, a trajectory that does not move, and the object column (no
-    trajectory: indices that nothing reads) get uniform targets."""
+def speed_target_index(rows: dict, names: list[str], weighted: set[str], T: int, n_targets: int, share: float,
+                       rng: np.random.Generator) -> np.ndarray:
+    """(B, C, n_targets) target time indices for the columns `names`. Those of the trajectory channels
+    in `weighted` are drawn from p(t) = (1 - share) / T + share * v(t) / sum v, v(t) the speed of the
+    sample's own (normalised) trajectory at grid point t: the mean of the norms of its two
+    neighbouring steps. The other columns (the object's: indices that nothing reads) and a
+    trajectory that does not move get uniform targets."""
     B = len(next(iter(rows.values())))
     u = rng.random((B, len(names), n_targets))
     idx = np.minimum((u * T).astype(np.int64), T - 1)  # uniform: the inverse of a flat CDF
     for c, name in enumerate(names):
-        if name == "object" or (weighted is not None and name not in weighted):
+        if name not in weighted:
             continue
         step = np.linalg.norm(np.diff(rows[name], axis=1), axis=-1)  # (B, T - 1)
         v = np.concatenate([step[:, :1], (step[:, 1:] + step[:, :-1]) / 2, step[:, -1:]], axis=1)  # (B, T)
