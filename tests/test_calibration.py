@@ -1,6 +1,6 @@
 """Calibration of the predicted std, without a collection: coverage and CRPS on known Gaussians, the
-recalibration map's search (it finds a known over-confidence and a known heavy tail, and leaves a
-calibrated std alone), and its round trip through a run record."""
+recalibration map's search (it finds a known over-confidence and a std too narrow where errors are
+large, serves both ± 1 and ± 2 std on heavy-tailed errors, and leaves a calibrated std alone), and its round trip through a run record."""
 
 import math
 
@@ -52,6 +52,20 @@ def test_the_power_fixes_a_std_too_narrow_where_the_errors_are_large():
     st = channel_stats(r, m)
     assert st["mace"] < 0.015 < best_factor_only[0]
     assert meets_target(st)
+
+
+def test_on_heavy_tails_the_factor_serves_both_intervals_a_user_reads():
+    # Laplace errors: no Gaussian std covers 68 % and 95 % exactly. The factor that minimises MACE
+    # fits the body and leaves ± 2 std at 88 %; the fitted one meets both of the target's bands.
+    std = np.random.default_rng(4).uniform(0.5, 2.0, size=(400, 50))
+    err = np.random.default_rng(5).laplace(size=std.shape) * std / math.sqrt(2)
+    r = Residuals(err, std.copy(), std.copy())
+    _, mace_factor = min((channel_stats(r, StdMap(f, 1.0, 1.0))["mace"], f) for f in np.linspace(0.5, 3, 51))
+    assert channel_stats(r, StdMap(mace_factor, 1.0, 1.0))["coverage_2sd"] < 0.92
+    m = fit_map(r)
+    st = channel_stats(r, m)
+    assert m.power == 1.0 and meets_target(st)
+    assert st["coverage_2sd"] > 0.92 and st["coverage_1sd"] < 0.73
 
 
 def test_coverage_is_counted_per_level():

@@ -22,8 +22,8 @@ factor * ref * (s / ref) ** power, ref the channel's median std on the validatio
 factor fixes the overall over- or under-confidence; the power lets the std of the unsure queries
 grow faster than the rest (a std that is right on average but too narrow where the errors are
 large leaves heavy tails that no single factor fixes: measured on move, one factor gave 87 % at
-2 std on the image). (factor, power) minimise MACE on the validation rows within bins of the claimed std,
-a grid search that keeps the identity when nothing is gained. The model's std still says *where* it is unsure; the
+2 std on the image). The power minimises MACE on the validation rows within bins of the claimed std, the
+factor then the pooled miss at ± 1 and ± 2 std: grid searches that keep the identity when nothing is gained. The model's std still says *where* it is unsure; the
 map is monotone, so it keeps that order."""
 
 from __future__ import annotations
@@ -44,6 +44,7 @@ ONE_SIGMA, TWO_SIGMA = math.erf(1 / math.sqrt(2)), math.erf(2 / math.sqrt(2))  #
 # the recalibration search: factors (log-spaced) x powers, both including the identity 1
 FACTOR_GRID = np.exp(np.linspace(math.log(0.02), math.log(50.0), 401))
 POWER_GRID = np.round(np.linspace(0.5, 3.0, 26), 2)
+BAND_1SD, BAND_2SD = 0.05, 0.03  # the calibration target's tolerances (meets_target), which the factor's fit weighs by
 STD_BINS = 5  # quantile bins of the claimed std within which the map's search asks for coverage
 FIT_VALUES = 100_000  # at most this many values (evenly spaced) enter the search: its cost stays fixed
 BOOTSTRAP = 1000  # resamples of whole trajectories for the coverage intervals
@@ -117,11 +118,12 @@ def observed_coverage(abs_z: np.ndarray, levels: np.ndarray = LEVELS) -> np.ndar
 
 
 def fit_map(r: Residuals) -> StdMap:
-    """The (factor, power) of the grids that minimise MACE within each of STD_BINS quantile bins of
-    the claimed std, averaged over the bins; of equal ones, the one nearest the identity, so that a
-    calibrated channel keeps its std. Pooled over all values, coverage cannot tell a power from a
-    factor (many maps give the same overall spread of |z|); within bins of the claimed std it can:
-    a query the model calls sure must be as well covered as one it calls unsure."""
+    """The power of the (factor, power) grid point that minimises MACE within each of STD_BINS
+    quantile bins of the claimed std, averaged over the bins (of equal ones, the one nearest the
+    identity, so that a calibrated channel keeps its std); then, for that power, the factor that puts
+    the pooled ± 1 and ± 2 std coverage nearest their claims. Pooled over all values, coverage cannot
+    tell a power from a factor (many maps give the same overall spread of |z|); within bins of the
+    claimed std it can: a query the model calls sure must be as well covered as one it calls unsure."""
     pick = np.linspace(0, r.err.size - 1, min(FIT_VALUES, r.err.size)).astype(int)
     err, sd, phys = np.abs(r.err.ravel()[pick]), r.std_norm.ravel()[pick], r.std.ravel()[pick]
     ref = float(np.median(sd))
@@ -139,7 +141,17 @@ def fit_map(r: Residuals) -> StdMap:
             mace[i] += np.abs(cov - LEVELS[None, :]).mean(axis=1) / len(used)
     dist = np.abs(POWER_GRID - 1)[:, None] + np.abs(np.log(FACTOR_GRID))[None, :]
     order = np.argsort(dist.ravel(), kind="stable")
-    i, j = np.unravel_index(order[np.argmin(mace.ravel()[order])], mace.shape)
+    i, _ = np.unravel_index(order[np.argmin(mace.ravel()[order])], mace.shape)
+    # the factor, for that power, from the pooled coverage at 1 and 2 std, the two intervals a user
+    # reads: MACE spreads its weight over 19 levels, mostly below 1 std, so on heavy-tailed errors it
+    # fits the body and leaves ± 2 std short (the image: 91 % on validation rows). The factor is the
+    # one whose worse deviation from 68.3 / 95.4 %, in units of the target's tolerance (5 / 3 points),
+    # is least; of equal ones, the one nearest 1.
+    z = np.sort(err / (phys * (sd / ref) ** (POWER_GRID[i] - 1)))
+    c1, c2 = (np.searchsorted(z, k * FACTOR_GRID, side="right") / len(z) for k in (1.0, 2.0))
+    dev = np.maximum(np.abs(c1 - ONE_SIGMA) / BAND_1SD, np.abs(c2 - TWO_SIGMA) / BAND_2SD)
+    near = np.argsort(np.abs(np.log(FACTOR_GRID)), kind="stable")
+    j = near[np.argmin(dev[near])]
     return StdMap(float(FACTOR_GRID[j]), float(POWER_GRID[i]), ref)
 
 
@@ -183,4 +195,4 @@ def channel_stats(r: Residuals, m: StdMap = IDENTITY, seed: int = 0) -> dict:
 def meets_target(stats: dict) -> bool:
     """The calibration target (the execution and uncertainty issue): 2 std coverage within 95 ± 3 %
     and 1 std within 68 ± 5 %."""
-    return abs(stats["coverage_2sd"] - 0.95) <= 0.03 and abs(stats["coverage_1sd"] - 0.68) <= 0.05
+    return abs(stats["coverage_2sd"] - 0.95) <= BAND_2SD and abs(stats["coverage_1sd"] - 0.68) <= BAND_1SD
