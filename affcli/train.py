@@ -213,7 +213,8 @@ def train_step(s: Session) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
                            full=s.model.full_trajectories, final_obs_prob=tcfg.final_obs_prob,
                            image_of_object=tcfg.image_of_object, image_targets=tcfg.image_targets,
                            share_images=tcfg.share_images, speed_targets=tcfg.speed_targets,
-                           speed_targets_on=tcfg.speed_targets_on).to(s.device)
+                           speed_targets_on=tcfg.speed_targets_on,
+                           target_pairs=s.record.model.velocity_loss > 0).to(s.device)
     loss, per = s.model.loss(batch)
     for group in s.optimizer.param_groups:
         group["lr"] = lr_at(tcfg, s.step)

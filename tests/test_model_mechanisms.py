@@ -103,6 +103,44 @@ def test_speed_targets_land_on_the_fast_part_of_each_samples_own_trajectory_at_t
     assert b.tgt_t["effect"].shape == (64, 5, 1) and float(b.tgt_t["effect"].max()) <= 1.0
 
 
+def test_the_velocity_loss_pairs_neighbouring_targets_and_scores_the_predicted_change():
+    from affcli.model.cnmp import BlendedCNMP, velocity_loss
+    from affcli.model.config import ModelConfig
+
+    ro = _rollouts(["object", "outcome"])
+    ro.joints["ur10"] = np.cumsum(np.random.default_rng(6).normal(size=(ro.n, T, 2)), axis=1).astype(np.float32)
+    s = _sampler(ro)
+    plain = s.draw(np.random.default_rng(5), 64, 10, 5, 0.5)
+    paired = s.draw(np.random.default_rng(5), 64, 10, 5, 0.5, target_pairs=True)
+    assert paired.target_pairs and not plain.target_pairs
+    t0, t1, tp = paired.tgt_t["effect"][:, 0::2], paired.tgt_t["effect"][:, 1::2], plain.tgt_t["effect"]
+    assert paired.tgt_t["effect"].shape == (64, 6, 1)  # ceil(5 / 2) pairs
+    assert torch.allclose(t1 - t0, torch.full_like(t0, 1 / (T - 1)))  # each pair: neighbouring grid points
+    assert torch.equal(t0, torch.minimum(tp[:, :3], torch.tensor((T - 2) / (T - 1))))  # the draw's own first targets
+    # the rest of the batch, and so the random stream, is the one drawn without pairs
+    assert all(torch.equal(plain.obs_t[k], paired.obs_t[k]) for k in plain.obs_t) and torch.equal(plain.weights, paired.weights)
+    # relative to the recorded changes: 0 for the truth, 1 for a mean that does not move, samples
+    # without the channel left out
+    y = torch.randn(4, 6, 2)
+    present = torch.tensor([1.0, 1.0, 1.0, 0.0])
+    assert float(velocity_loss(y, y, present)) == 0.0
+    assert float(velocity_loss(torch.zeros_like(y), y, present)) == pytest.approx(1.0)
+    wrong_absent = y.clone()
+    wrong_absent[3] = 0
+    assert float(velocity_loss(wrong_absent, y, present)) == 0.0
+    assert float(velocity_loss(torch.randn(4, 6, 2), torch.zeros(4, 6, 2), present)) == 0.0  # nothing moves
+    # in the model's loss: a term per agent, weighted, only with pairs and a weight
+    torch.manual_seed(0)
+    on = BlendedCNMP(s.channels, ModelConfig(latent=16, hidden=16, conv_channels=(4, 4, 4), velocity_loss=2.0))
+    total, per = on.loss(paired)
+    assert set(k for k in per if k.startswith("velocity/")) == {"velocity/ur10"} and float(per["velocity/ur10"]) > 0.1
+    torch.manual_seed(0)
+    off = BlendedCNMP(s.channels, ModelConfig(latent=16, hidden=16, conv_channels=(4, 4, 4)))
+    total_off, per_off = off.loss(paired)
+    assert not any(k.startswith("velocity/") for k in per_off)
+    assert (total - total_off).item() == pytest.approx(2.0 * float(per["velocity/ur10"]), rel=1e-4)
+
+
 def test_the_image_of_object_comes_from_the_same_object_but_not_the_anchor():
     ro = _rollouts(["rollout"])
     s = _sampler(ro)

@@ -40,7 +40,7 @@ class Sampler:
     def draw(self, rng: np.random.Generator, batch_size: int, max_obs: int, n_targets: int, keep_prob: float,
              full: bool = False, final_obs_prob: float = 0.0, image_of_object: bool = False,
              image_targets: int = 0, share_images: bool = False, speed_targets: float = 0.0,
-             speed_targets_on: str = "all") -> Batch:
+             speed_targets_on: str = "all", target_pairs: bool = False) -> Batch:
         """A training batch: random tuples, random channel subsets, random convex blending weights.
         final_obs_prob: the share of trajectory channels observed at their final point (t = 1) only.
         image_of_object: the object image comes from a random rollout of the anchor's object, not
@@ -51,7 +51,9 @@ class Sampler:
         strided, so that every source keeps its share); 0 = all. share_images: see _Prepared.gather.
         speed_targets: the share of target points drawn in proportion to the sample's own trajectory
         speed (speed_target_index) rather than uniformly; speed_targets_on: in "all" trajectory
-        channels or in the agents' ("actions") only."""
+        channels or in the agents' ("actions") only. target_pairs: the first ceil(n_targets / 2)
+        target indices i (capped at T - 2) each come with i + 1 (Batch.target_pairs; the velocity
+        loss compares the change between them)."""
         parts, keys = [], []
         for s, ((src, _), b) in enumerate(zip(self.sources, _split_counts(batch_size, [w for _, w in self.sources]))):
             if b:
@@ -71,6 +73,9 @@ class Sampler:
             tgt_idx = speed_target_index(rows, self.names, weighted, self.channels.T, n_targets, speed_targets, rng)
         else:
             tgt_idx = rng.integers(self.channels.T, size=(B, C, n_targets))
+        if target_pairs:  # no draw of its own: the random stream is the same with or without it
+            lead = np.minimum(tgt_idx[..., :(n_targets + 1) // 2], self.channels.T - 2)  # (B, C, n')
+            tgt_idx = np.stack([lead, lead + 1], axis=-1).reshape(B, C, -1)  # (B, C, 2 n')
         if final_obs_prob > 0:  # drawn only then: a run without it keeps the random stream it always had
             final = rng.random((B, C)) < final_obs_prob  # (B, C)
             n_obs = np.where(final, 1, n_obs)
@@ -83,6 +88,7 @@ class Sampler:
         batch.unique_image, batch.image_of = batch.image[torch.from_numpy(first)], torch.from_numpy(inverse.reshape(-1))
         if 0 < image_targets < B:
             batch.image_targets = torch.arange(0, B, B // image_targets)[:image_targets]
+        batch.target_pairs = target_pairs
         return batch
 
     def fixed(self, ts_index: int, given: list[str], rng: np.random.Generator, n_obs: int) -> Batch:

@@ -32,6 +32,9 @@ class Batch:
     # stores with durations (Channels.timed): channel -> (B,) normalised log-duration of the rollout
     # that gives the channel's trajectory (NaN where its store has none: no loss there)
     duration: dict[str, torch.Tensor] | None = None
+    # training batches for the velocity loss: the target points come in neighbouring pairs, (i, i + 1)
+    # on the time grid at positions (2k, 2k + 1) of the target axis
+    target_pairs: bool = False
 
     def to(self, device) -> Batch:
         move = lambda d: {k: v.to(device) for k, v in d.items()}  # noqa: E731
@@ -39,7 +42,7 @@ class Batch:
         return Batch(self.image.to(device), move(self.obs_t), move(self.obs_y), move(self.obs_mask),
                      move(self.tgt_t), move(self.tgt_y), self.present.to(device), self.weights.to(device), self.tuples,
                      opt(self.unique_image), opt(self.image_of), opt(self.image_targets),
-                     None if self.duration is None else move(self.duration))
+                     None if self.duration is None else move(self.duration), self.target_pairs)
 
     def encoder_images(self) -> tuple[torch.Tensor, torch.Tensor | None]:
         """The images the encoder reads and, when they are the distinct ones, each sample's index into them."""

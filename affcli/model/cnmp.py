@@ -218,6 +218,17 @@ def mixture_nll(y: torch.Tensor, modes: Modes, beta: float = 0.0) -> torch.Tenso
     return (r * per.mean(dim=-1)).sum(dim=-1) - (r * log_w).sum(dim=-1)
 
 
+def velocity_loss(mean: torch.Tensor, y: torch.Tensor, present: torch.Tensor) -> torch.Tensor:
+    """The squared error of the predicted change between paired target points (Batch.target_pairs)
+    relative to the recorded changes, over the samples that have the channel: mean, y (B, 2n, d),
+    present (B,). Relative, so that its weight means the same for every channel and dataset; a
+    channel whose recorded changes are all zero in the batch adds nothing."""
+    dm, dy = mean[:, 1::2] - mean[:, 0::2], y[:, 1::2] - y[:, 0::2]  # (B, n, d)
+    w = present[:, None, None]
+    num, den = ((dm - dy) ** 2 * w).sum(), (dy ** 2 * w).sum().detach()
+    return torch.where(den > 0, num / den.clamp(min=1e-12), torch.zeros_like(num))
+
+
 class BlendedCNMP(nn.Module):
     full_trajectories = False  # trains on random observation and target points
     has_latent = True  # encode() gives the blended L^F (latent dumps, the PCA figure)
@@ -302,6 +313,11 @@ class BlendedCNMP(nn.Module):
             mask = batch.present[rows, c]
             total = total + (nll * mask).sum() / len(mask)
             per[name] = ((nll * mask).sum() / mask.sum().clamp(min=1.0)).detach()
+        if self.cfg.velocity_loss > 0 and batch.target_pairs:
+            for a, _ in self.channels.agents:
+                rel = velocity_loss(pred[a].point()[0], batch.tgt_y[a], batch.present[:, self.names.index(a)])
+                total = total + self.cfg.velocity_loss * rel
+                per[f"velocity/{a}"] = rel.detach()
         if batch.duration is not None:
             # a read-out of the latent: no gradient flows back into the encoders, so the trajectories
             # and the image are trained exactly as in a fixed-length model (with the duration NLL in

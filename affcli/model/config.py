@@ -68,6 +68,12 @@ class ModelConfig:
     time_frequencies: int = 6  # Fourier features of t for the trajectory MLPs (0 = the raw t only)
     beta_nll: float = 0.5  # weight each point's NLL by std^(2 beta) (0 = plain NLL; see cnmp.gaussian_nll)
     modes: int = 1  # alternatives per decoded channel, with a gate (1 = one Gaussian; cnmp.Modes)
+    # weight of a loss on the agents' speed (cnmp.velocity_loss): the change of the predicted mean
+    # between neighbouring grid points against the recorded one, as a squared error relative to the
+    # batch's recorded changes. A point-wise NLL barely sees a strike's stroke, whose speed decides
+    # how far the object rolls; this term is all stroke. Training then draws its target points in
+    # neighbouring pairs (Sampler.draw). 0 = off: the random stream and the loss of the runs before it
+    velocity_loss: float = 0.0
 
     def validate(self, channels: Channels | None = None) -> ModelConfig:
         for name in ("latent", "hidden", "layers"):
@@ -81,6 +87,8 @@ class ModelConfig:
             raise ConfigError(f"model.modes must be in 1..8, got {self.modes}")
         if not 0 <= self.beta_nll <= 1:
             raise ConfigError(f"model.beta_nll must be in [0, 1], got {self.beta_nll}")
+        if not 0 <= self.velocity_loss <= 100:
+            raise ConfigError(f"model.velocity_loss must be in [0, 100], got {self.velocity_loss}")
         if not 0 < self.std_floor < 1:
             raise ConfigError(f"model.std_floor must be in (0, 1), got {self.std_floor}")
         if channels is not None and any(s % 8 for s in channels.image_size):
