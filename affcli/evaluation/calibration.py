@@ -110,11 +110,15 @@ def residuals(model: torch.nn.Module, evaluator: Evaluator, set_name: str, devic
     return {c: Residuals(*(np.concatenate([p[i] for p in v]) for i in range(3))) for c, v in parts.items() if v}
 
 
+def _covered(sorted_z: np.ndarray, bounds: np.ndarray) -> np.ndarray:
+    """Fraction of the sorted |z| values (N,) at or below each bound (any shape): one search."""
+    return np.searchsorted(sorted_z, bounds, side="right") / len(sorted_z)
+
+
 def observed_coverage(abs_z: np.ndarray, levels: np.ndarray = LEVELS) -> np.ndarray:
     """Fraction of |z| values within the central interval of each level (one search of sorted |z|)."""
     q = np.array([NormalDist().inv_cdf((1 + p) / 2) for p in levels])
-    flat = np.sort(abs_z.ravel())
-    return np.searchsorted(flat, q, side="right") / len(flat)
+    return _covered(np.sort(abs_z.ravel()), q)
 
 
 def fit_map(r: Residuals) -> StdMap:
@@ -130,14 +134,14 @@ def fit_map(r: Residuals) -> StdMap:
     edges = np.quantile(sd, np.linspace(0, 1, STD_BINS + 1)[1:-1])
     bins = np.searchsorted(edges, sd, side="right")  # (N,) 0..STD_BINS-1
     q = np.array([NormalDist().inv_cdf((1 + p) / 2) for p in LEVELS])
+    # |z| under the map at factor 1 (the physical/normalised ratio cancels in err / std)
+    z_at = lambda power: err / (phys * (sd / ref) ** (power - 1))  # noqa: E731
+    used = [k for k in range(STD_BINS) if (bins == k).any()]
     mace = np.zeros((len(POWER_GRID), len(FACTOR_GRID)))
     for i, power in enumerate(POWER_GRID):
-        # |z| under the map at factor 1 (the physical/normalised ratio cancels in err / std)
-        z = err / (phys * (sd / ref) ** (power - 1))
-        used = [k for k in range(STD_BINS) if (bins == k).any()]
+        z = z_at(power)
         for k in used:
-            zk = np.sort(z[bins == k])
-            cov = np.searchsorted(zk, FACTOR_GRID[:, None] * q[None, :], side="right") / len(zk)  # (F, L)
+            cov = _covered(np.sort(z[bins == k]), FACTOR_GRID[:, None] * q[None, :])  # (F, L)
             mace[i] += np.abs(cov - LEVELS[None, :]).mean(axis=1) / len(used)
     dist = np.abs(POWER_GRID - 1)[:, None] + np.abs(np.log(FACTOR_GRID))[None, :]
     order = np.argsort(dist.ravel(), kind="stable")
@@ -147,8 +151,7 @@ def fit_map(r: Residuals) -> StdMap:
     # fits the body and leaves ± 2 std short (the image: 91 % on validation rows). The factor is the
     # one whose worse deviation from 68.3 / 95.4 %, in units of the target's tolerance (5 / 3 points),
     # is least; of equal ones, the one nearest 1.
-    z = np.sort(err / (phys * (sd / ref) ** (POWER_GRID[i] - 1)))
-    c1, c2 = (np.searchsorted(z, k * FACTOR_GRID, side="right") / len(z) for k in (1.0, 2.0))
+    c1, c2 = _covered(np.sort(z_at(POWER_GRID[i])), np.array([1.0, 2.0])[:, None] * FACTOR_GRID[None, :])  # (2, F)
     dev = np.maximum(np.abs(c1 - ONE_SIGMA) / BAND_1SD, np.abs(c2 - TWO_SIGMA) / BAND_2SD)
     near = np.argsort(np.abs(np.log(FACTOR_GRID)), kind="stable")
     j = near[np.argmin(dev[near])]
