@@ -102,14 +102,17 @@ def test_one_demo_video_csv_json(move_run, tmp_path):
     np.testing.assert_allclose(csv[-1, 1:], action[-1, :7], atol=1e-5)
 
 
-def _with_threshold(run, tmp_path, value: float):
-    """A copy of the run whose stored xarm7 ambiguity threshold is `value`."""
-    copy = tmp_path / "run-thr"
+def _with_threshold(run, tmp_path, value: float, feasibility: float | None = None, name: str = "run-thr"):
+    """A copy of the run whose stored xarm7 ambiguity threshold is `value` (and feasibility threshold
+    `feasibility`, unless None)."""
+    copy = tmp_path / name
     shutil.copytree(run, copy)
     ckpt = copy / (copy / "latest").read_text().strip()
     meta = json.loads((ckpt / "meta.json").read_text())
     original = meta["ambiguity"]["xarm7"]
     meta["ambiguity"]["xarm7"] = value
+    if feasibility is not None:
+        meta["feasibility"]["xarm7"] = feasibility
     (ckpt / "meta.json").write_text(json.dumps(meta))
     return copy, original
 
@@ -120,11 +123,20 @@ def test_ambiguous_action_is_refused_unless_forced(move_run, tmp_path):
     torch.set_num_threads(1)
     _, demos, run = move_run
     plain = im.imitate(im.ImitateConfig(checkpoint=run, demo=demos, index=0)).results[0]
-    strict, original = _with_threshold(run, tmp_path, plain.mean_std_norm / 2)  # this std is now "ambiguous"
+    stored, cfg = im.load_demos(demos)
+    dist = im.generate(im.load_predictor(run), [im.demo_given(stored[0], 1)], cfg)[0].feasibility_distance
+    # this std is now "ambiguous", and the model predicts the action misses the demo's effect
+    strict, original = _with_threshold(run, tmp_path, plain.mean_std_norm / 2, feasibility=dist / 2)
     assert plain.ambiguity_threshold == pytest.approx(original) and not plain.ambiguous and plain.executed
     proc = run_cli("imitate", "-c", str(strict), "--demo", str(demos), "--index", "0")
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     assert proc.stderr.strip().count("\n") == 0 and "ambiguous" in proc.stderr and "--force" in proc.stderr
+    assert "misses the effect" in proc.stderr
+    # ambiguous, but predicted to cause the effect: the mean is one valid choice and is executed
+    loose, _ = _with_threshold(run, tmp_path, plain.mean_std_norm / 2, feasibility=dist * 2, name="run-loose")
+    kept = im.imitate(im.ImitateConfig(checkpoint=loose, demo=demos, index=0)).results[0]
+    assert kept.ambiguous and kept.feasible and kept.executed and not kept.refused
+    assert kept.error == pytest.approx(plain.error)
     forced = im.imitate(im.ImitateConfig(checkpoint=strict, demo=demos, index=0, force=True)).results[0]
     assert forced.ambiguous and forced.executed and forced.error == pytest.approx(plain.error)
     # over a whole store, the ambiguous ones are listed as refused, not executed, and count as failures

@@ -93,11 +93,25 @@ def test_generate_executes_the_clipped_mean_and_keeps_the_raw_one(cfg, limits):
     mean = _ramp(6.0, cfg)
     mean[40:45, 0] = upper[0] + 0.3
     r = SimpleNamespace(mean=mean, std=np.full_like(mean, 0.01), mean_std=0.01, mean_std_norm=0.1, threshold=0.5, ambiguous=False)
-    model = SimpleNamespace(timed=False, channels=SimpleNamespace(T=T, action_channel="commanded"), predict_many=lambda givens, want, weights, T: [{AGENT: r} for _ in givens])
+    # a checkpoint without a feasibility threshold (an older run): the action is not judged
+    model = SimpleNamespace(timed=False, channels=SimpleNamespace(T=T, action_channel="commanded"), record=SimpleNamespace(feasibility={}),
+                            predict_many=lambda givens, want, weights, T: [{AGENT: r} for _ in givens])
     (g,) = generate(model, [{}], cfg, limits=limits)
     np.testing.assert_array_equal(g.mean, mean)
     assert np.all(g.action[40:45, 0] == upper[0]) and g.clip.samples == 5 and list(g.clip.joints) == [names[0]]
     assert g.duration == playback_duration(g.action, cfg)
+    assert g.feasible is None and not g.refuse
+
+
+def test_an_ambiguous_action_is_refused_unless_predicted_to_cause_the_effect():
+    from affcli.imitation import Clip, Generated
+
+    def gen(ambiguous, feasible):
+        q = np.zeros((T, 8))
+        return Generated(q, q, q, Clip(), 1.0, 0.0, 0.0, 0.1, ambiguous, feasible=feasible)
+
+    assert [gen(True, f).refuse for f in (True, False, None)] == [False, True, True]  # unjudged: refused, as before
+    assert not any(gen(False, f).refuse for f in (True, False, None))  # not ambiguous: never refused
 
 
 # -- playback duration ------------------------------------------------------------------------------

@@ -72,13 +72,13 @@ def _print(outcome, all_: bool) -> None:
     console = Console() if sys.stdout.isatty() else Console(width=130)
     if all_:
         table = Table(title=f"imitation, given {outcome.given} (success: within {outcome.threshold * 100:g} cm)")
-        for col in ("object", "class", "n", "success", "median", "p90", "max", "behaviour ok", "clipped", "refused"):
+        for col in ("object", "class", "n", "success", "median", "p90", "max", "behaviour ok", "clipped", "ambiguous / refused"):
             table.add_column(col, justify="left" if col in ("object", "class") else "right", no_wrap=True)
         cm = lambda v: "–" if v is None else f"{v:.1f} cm"  # noqa: E731
         for t in outcome.table:
             table.add_row(t["object"], t["class"], str(t["n"]), f"{t['success']}/{t['n']} ({100 * t['success_rate']:.0f} %)",
                           cm(t["median_cm"]), cm(t["p90_cm"]), cm(t["max_cm"]), f"{t['behaviour_ok']}/{t['n']}",
-                          str(t["clipped"]), str(t["refused"]))
+                          str(t["clipped"]), f"{t['ambiguous']} / {t['refused']}")
     else:
         r = outcome.results[0]
         table = Table(title=f"imitation, given {outcome.given}")
@@ -89,6 +89,9 @@ def _print(outcome, all_: bool) -> None:
         table.add_row("xarm7 std", f"{r.mean_std:.4g} rad ({r.mean_std_norm:.3g} normalised; ambiguous above "
                       f"{'–' if r.ambiguity_threshold is None else f'{r.ambiguity_threshold:.3g}'}): "
                       f"{'AMBIGUOUS' if r.ambiguous else 'not ambiguous'}")
+        if r.feasible is not None:
+            table.add_row("predicted", "its action causes the demo's effect" if r.feasible
+                          else "its action MISSES the demo's effect (the feasibility check)")
         table.add_row("playback", f"{r.duration:.2f} s")
         if r.executed:
             table.add_row("final error", f"{r.error * 100:.2f} cm → {'success' if r.success else 'miss'} (threshold {outcome.threshold * 100:g} cm)")

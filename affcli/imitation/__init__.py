@@ -81,11 +81,13 @@ def imitate(ic: ImitateConfig, progress=None) -> Outcome:
     # the limits are looked up here, so that a caller (a test) can narrow them through this module
     gens = generate(predictor, givens, cfg, limits=joint_limits(), duration=ic.duration, weights=ic.weights)
     single = len(chosen) == 1 and not ic.all
-    if single and ic.executes and gens[0].ambiguous and not ic.force:
+    if single and ic.executes and gens[0].refuse and not ic.force:
         g = gens[0]
+        miss = ("the model cannot tell whether its mean causes the effect" if g.feasible is None else
+                f"the model predicts its mean misses the effect (distance {g.feasibility_distance:.3g} normalised)")
         raise InputError(f"the generated {AGENT} action is ambiguous (mean std {g.mean_std_norm:.3g} normalised > "
-                         f"threshold {g.threshold:.3g}): more than one action fits this effect; not executing it "
-                         "(--force executes it anyway, --no-execute only generates it)")
+                         f"threshold {g.threshold:.3g}) and {miss}: more than one action fits this effect; not executing "
+                         "it (--force executes it anyway, --no-execute only generates it)")
     return _finish(ic, chosen, gens, str(predictor.path), given, t0, progress)
 
 

@@ -37,8 +37,10 @@ class Result:
     ambiguous: bool
     duration: float  # s, playback duration read from the generated trajectory
     clip: Clip
+    # beforehand, the model's prediction that the action causes the demo's effect (Generated.feasible)
+    feasible: bool | None = None
     executed: bool = False
-    refused: bool = False  # ambiguous and not forced: not executed
+    refused: bool = False  # ambiguous, not predicted to cause the effect, and not forced: not executed
     error: float | None = None  # m, final object position vs the demonstrated one (horizontal)
     travel_after_contact: float | None = None  # m
     rolled: bool | None = None
@@ -104,7 +106,8 @@ def score(r: Result, demo: Demo, ex: Execution, threshold: float) -> None:
 
 def execute_all(chosen: list[Demo | None], gens: list[Generated], *, execute: bool, force: bool, threshold: float,
                 trace: bool = False, progress=None) -> tuple[list[Result], list[Execution | None]]:
-    """Execute each generated action (unless it is ambiguous and not forced: refused) and score it, in
+    """Execute each generated action (unless it must be refused, `Generated.refuse`, and is not forced)
+    and score it, in
     one simulated world; (results, executions). `chosen`: the demos ([None] for a query from files,
     which is never executed); `trace`: record the object's poses for a video."""
     world = agents = None
@@ -114,8 +117,8 @@ def execute_all(chosen: list[Demo | None], gens: list[Generated], *, execute: bo
         for k, (demo, g) in enumerate(zip(chosen, gens)):
             r = Result(None if demo is None else demo.index, None if demo is None else demo.object,
                        None if demo is None else demo.kind, g.mean_std, g.mean_std_norm, g.threshold, g.ambiguous,
-                       g.duration, g.clip)
-            if execute and g.ambiguous and not force:
+                       g.duration, g.clip, g.feasible)
+            if execute and g.refuse and not force:
                 r.refused = True
             elif execute:
                 if world is None:

@@ -62,6 +62,23 @@ class Generated:
     threshold: float | None
     ambiguous: bool
     measured: bool = False  # the model learnt measured joints (Agent.replay then leads them by the control lag)
+    # the model's prediction that `action` causes the demo's effect on its object (the feasibility
+    # check, query.Predictor.feasibility_many) and its distance, normalised; None: not judged (no
+    # threshold in an older checkpoint, or a retrieved action)
+    feasible: bool | None = None
+    feasibility_distance: float | None = None
+
+    @property
+    def refuse(self) -> bool:
+        """Not to be executed unless forced: flagged ambiguous, and not predicted to cause the effect.
+
+        The flag says the std is far above a fully conditioned query's. On move that is mostly a cube
+        push whose wrist angle follows the cube's yaw, which the query (an image of the object, the
+        final displacement) leaves open: one wide answer, not two, and any angle in it pushes the cube.
+        The model's own forward check tells the two apart here (docs/imitation.md, "Ambiguity"). It
+        does not on roll, where it judges the blurred mean of the UR10's two pushes feasible, so
+        `execute --pick` still replaces every flagged answer."""
+        return self.ambiguous and self.feasible is not True
 
 
 # -- the model --------------------------------------------------------------------------------------
@@ -155,7 +172,9 @@ def generate(predictor, givens: list[dict], cfg: dict, limits=None, duration: st
     """The xArm action for each `given` (object image + effect observations), in one batched pass:
     mean and std, the mean brought within the joint limits (reported), and its playback duration
     (`duration`: ImitateConfig.duration). `limits`: (lower, upper, names) as `joint_limits()` gives
-    them (the default). `weights`: the query's blending weights (None: equal)."""
+    them (the default). `weights`: the query's blending weights (None: equal). Each action (within the
+    limits) then goes back into the model with the object image, in a second batched pass: is it
+    predicted to cause the demo's effect (`Generated.feasible`)?"""
     lower, upper, names = joint_limits() if limits is None else limits
     timed = predictor.timed
     if duration == "model" and not timed:
@@ -170,4 +189,7 @@ def generate(predictor, givens: list[dict], cfg: dict, limits=None, duration: st
         out.append(Generated(mean, np.asarray(r.std, dtype=float), action, clip, seconds,
                              r.mean_std, r.mean_std_norm, r.threshold, r.ambiguous,
                              predictor.channels.action_channel == "measured"))
+    if AGENT in predictor.record.feasibility and all("object" in g for g in givens):
+        for g, f in zip(out, predictor.feasibility_many(givens, AGENT, [g.action for g in out])):
+            g.feasible, g.feasibility_distance = f.feasible, f.distance
     return out

@@ -57,7 +57,12 @@ def notes(results: list[Result], T: int, single: bool) -> list[str]:
                        f"(by up to {max(r.clip.closure_excess for r in results):.2g})")
     refused = [r.index for r in results if r.refused]
     if refused:
-        out.append(f"{len(refused)} demos not executed: their generated action is flagged ambiguous (--force executes them): {refused}")
+        out.append(f"{len(refused)} demos not executed: their generated action is flagged ambiguous and not predicted to "
+                   f"cause the demo's effect (--force executes them): {refused}")
+    kept = [r.index for r in results if r.ambiguous and not r.refused and r.feasible]
+    if kept and not single:
+        out.append(f"{len(kept)} demos flagged ambiguous were executed: the model predicts their mean action causes "
+                   f"the demo's effect: {kept}")
     return out
 
 
@@ -65,7 +70,8 @@ def notes(results: list[Result], T: int, single: bool) -> list[str]:
 def summarize(results: list[Result], threshold: float) -> list[dict]:
     """Per object, per class (rollable / non-rollable) and overall: n, success rate (refused demos
     count as failures), error median / 90th percentile / max over the executed ones, how often the
-    expected behaviour (rolled or not) happened, and how many actions were clipped or refused."""
+    expected behaviour (rolled or not) happened, and how many actions were clipped, flagged ambiguous
+    or refused."""
     groups: dict[str, list[Result]] = {}
     for r in results:
         groups.setdefault(r.object, []).append(r)
@@ -89,7 +95,8 @@ def _row(name: str, kind: str | None, rs: list[Result]) -> dict:
         "executed": int(sum(r.executed for r in rs)), "success": ok, "success_rate": ok / len(rs),
         "median_cm": pct(50), "p90_cm": pct(90), "max_cm": float(err.max()) * 100 if len(err) else None,
         "behaviour_ok": int(sum(bool(r.behaviour_ok) for r in rs)),
-        "clipped": int(sum(r.clip.samples > 0 for r in rs)), "refused": int(sum(r.refused for r in rs)),
+        "clipped": int(sum(r.clip.samples > 0 for r in rs)), "ambiguous": int(sum(r.ambiguous for r in rs)),
+        "refused": int(sum(r.refused for r in rs)),
     }
 
 
@@ -98,24 +105,25 @@ def _cm(v) -> str:
 
 
 def table_markdown(table: list[dict], threshold: float) -> str:
-    lines = [f"| object | class | n | success (< {threshold * 100:g} cm) | median error | p90 error | max error | behaviour as expected | clipped | refused |",
+    lines = [f"| object | class | n | success (< {threshold * 100:g} cm) | median error | p90 error | max error | behaviour as expected | clipped | ambiguous / refused |",
              "|---|---|---|---|---|---|---|---|---|---|"]
     for t in table:
         lines.append(f"| {t['object']} | {t['class']} | {t['n']} | {t['success']}/{t['n']} ({100 * t['success_rate']:.0f} %) | "
-                     f"{_cm(t['median_cm'])} | {_cm(t['p90_cm'])} | {_cm(t['max_cm'])} | {t['behaviour_ok']}/{t['n']} | {t['clipped']} | {t['refused']} |")
+                     f"{_cm(t['median_cm'])} | {_cm(t['p90_cm'])} | {_cm(t['max_cm'])} | {t['behaviour_ok']}/{t['n']} | {t['clipped']} | {t['ambiguous']} / {t['refused']} |")
     return "\n".join(lines)
 
 
 def rows_markdown(results: list[Result]) -> str:
-    lines = ["| demo | object | error | rolled (travel after contact) | behaviour | success | xarm7 std (norm.) | ambiguous | duration | clipping |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| demo | object | error | rolled (travel after contact) | behaviour | success | xarm7 std (norm.) | ambiguous | "
+             "predicted to cause the effect | duration | clipping |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in results:
         err = "not executed" if r.error is None else f"{r.error * 100:.2f} cm"
         rolled = "–" if r.rolled is None else f"{'yes' if r.rolled else 'no'} ({r.travel_after_contact * 100:.1f} cm)"
         yes = lambda v: "–" if v is None else ("yes" if v else "no")  # noqa: E731
         clip = "none" if not r.clip.samples else f"{r.clip.samples} samples, max {r.clip.max_excess:.3g}"
         lines.append(f"| {r.index} | {r.object} | {err} | {rolled} | {yes(r.behaviour_ok)} | {yes(r.success)} | "
-                     f"{r.mean_std_norm:.3f} | {yes(r.ambiguous)} | {r.duration:.2f} s | {clip} |")
+                     f"{r.mean_std_norm:.3f} | {yes(r.ambiguous)} | {yes(r.feasible)} | {r.duration:.2f} s | {clip} |")
     return "\n".join(lines)
 
 
