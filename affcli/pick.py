@@ -45,7 +45,7 @@ def candidates(ro: Rollouts, agent: str, trained_objects: list[int] | None = Non
     if trained_objects is not None:
         rows &= np.isin(ro.object, trained_objects)
     rows = np.flatnonzero(rows)
-    keys = [k for k in tuple_keys(ro) if k != "rollout"] or ["object"]
+    keys = tuple_keys(ro)  # move's tuples are single rollouts: each is a candidate
     table = np.stack([key_column(ro, k, rows) for k in keys] + [ro.action[rows]], axis=1)
     _, first = np.unique(table, axis=0, return_index=True)
     picked = rows[np.sort(first)]

@@ -48,3 +48,7 @@ def test_pick_candidates_are_one_training_action_per_tuple_and_action():
     ro = _grasp_like()
     assert candidates(ro, "baxter").tolist() == [4]  # baxter's training tuple (small, lifted), its first row
     assert candidates(ro, "ur10").tolist() == [0]
+    # a store whose tuples are single rollouts (move: every target its own tuple): each training
+    # rollout of the agent is a candidate, not one per object
+    ro.manifest["tuple_by"] = ["rollout"]
+    assert candidates(ro, "ur10").tolist() == [0, 1] and candidates(ro, "baxter").tolist() == [4, 5]
