@@ -107,9 +107,8 @@ def score(r: Result, demo: Demo, ex: Execution, threshold: float) -> None:
 def execute_all(chosen: list[Demo | None], gens: list[Generated], *, execute: bool, force: bool, threshold: float,
                 trace: bool = False, progress=None) -> tuple[list[Result], list[Execution | None]]:
     """Execute each generated action (unless it must be refused, `Generated.refuse`, and is not forced)
-    and score it, in
-    one simulated world; (results, executions). `chosen`: the demos ([None] for a query from files,
-    which is never executed); `trace`: record the object's poses for a video."""
+    and score it, in one simulated world; (results, executions). `chosen`: the demos ([None] for a
+    query from files, which is never executed); `trace`: record the object's poses for a video."""
     world = agents = None
     results: list[Result] = []
     executions: list[Execution | None] = [None] * len(chosen)

@@ -75,9 +75,9 @@ class Generated:
         The flag says the std is far above a fully conditioned query's. On move that is mostly a cube
         push whose wrist angle follows the cube's yaw, which the query (an image of the object, the
         final displacement) leaves open: one wide answer, not two, and any angle in it pushes the cube.
-        The model's own forward check tells the two apart here (docs/imitation.md, "Ambiguity"). It
-        does not on roll, where it judges the blurred mean of the UR10's two pushes feasible, so
-        `execute --pick` still replaces every flagged answer."""
+        The model's own forward check tells the two apart here (docs/imitation.md, "Ambiguous is
+        not always two answers"). It does not on roll, where it judges the blurred mean of the UR10's
+        two pushes feasible, so `execute --pick` still replaces every flagged answer."""
         return self.ambiguous and self.feasible is not True
 
 
