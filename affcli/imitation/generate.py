@@ -172,9 +172,10 @@ def generate(predictor, givens: list[dict], cfg: dict, limits=None, duration: st
     """The xArm action for each `given` (object image + effect observations), in one batched pass:
     mean and std, the mean brought within the joint limits (reported), and its playback duration
     (`duration`: ImitateConfig.duration). `limits`: (lower, upper, names) as `joint_limits()` gives
-    them (the default). `weights`: the query's blending weights (None: equal). Each action (within the
-    limits) then goes back into the model with the object image, in a second batched pass: is it
-    predicted to cause the demo's effect (`Generated.feasible`)?"""
+    them (the default). `weights`: the query's blending weights (None: equal). Then the feasibility
+    check (query.Predictor.feasibility_many, two more batched passes, equal weights): the effect the
+    query asks for as the model reads it, and each action (within the limits) back into the model with
+    the object image: is it predicted to cause that effect (`Generated.feasible`)?"""
     lower, upper, names = joint_limits() if limits is None else limits
     timed = predictor.timed
     if duration == "model" and not timed:
