@@ -47,6 +47,8 @@ RECORD_KEYS = {"schema_version", "model_kind", "model", "train", "channels", "no
 # record without them was trained without validation, final-point observations, or images of
 # other rollouts; resumed, it must go on as it began; settings added at their default need no entry)
 LEGACY_TRAIN = {"final_obs_prob": 0.0, "val_every": 0, "image_of_object": False}
+# a record written before the scenario's defaults (ModelConfig.for_scenario) trained without the loss
+LEGACY_MODEL = {"velocity_loss": 0.0}
 
 
 @dataclass
@@ -156,7 +158,7 @@ class RunRecord:
                 raise ValueError("eval_sets must be an object")
             record = cls(
                 model_kind=kind,
-                model=from_dict(ModelConfig, obj["model"], f"{where}: model config").validate(),
+                model=from_dict(ModelConfig, {**LEGACY_MODEL, **obj["model"]}, f"{where}: model config").validate(),
                 train=from_dict(TrainConfig, {**LEGACY_TRAIN, **obj["train"]}, f"{where}: train config").validate(),
                 channels=Channels.from_json(obj["channels"]),
                 norm=Normalizer.from_json(obj["norm"]),

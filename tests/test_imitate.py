@@ -253,6 +253,10 @@ def test_real_durations_are_recorded_predicted_and_played(move_run, tmp_path):
     from affcli.data.tuples import load_rollouts
 
     robot, demos, run = move_run
+    # trained at move's own default, the loss on the actions' speed (model/config.py: SCENARIO_MODEL_DEFAULTS)
+    from affcli import checkpoint
+    assert checkpoint.load(run).record.model.velocity_loss == 1.0
+    assert any("velocity/xarm7" in line for line in (run / "metrics.jsonl").read_text().splitlines())
     ro = load_rollouts(robot)
     rows, cfg = im.load_demos(robot)
     # the recorded sample count over the control rate; the estimate read off the trajectory (when

@@ -11,6 +11,7 @@ from affcli.data.sampler import Sampler, speed_target_index
 from affcli.data.tuples import Rollouts, build_tuples
 from affcli.model.cnmp import Modes, gaussian_nll, mixture_nll
 from affcli.model.config import Channels
+from conftest import tiny_record
 
 T, H = 10, 8
 
@@ -139,6 +140,22 @@ def test_the_velocity_loss_pairs_neighbouring_targets_and_scores_the_predicted_c
     total_off, per_off = off.loss(paired)
     assert not any(k.startswith("velocity/") for k in per_off)
     assert (total - total_off).item() == pytest.approx(2.0 * float(per["velocity/ur10"]), rel=1e-4)
+
+
+def test_the_velocity_loss_default_is_the_scenarios_and_a_users_value_wins():
+    from affcli.model.config import ModelConfig
+    from affcli.run_record import RunRecord
+
+    assert ModelConfig().velocity_loss is None  # left to the scenario until a run starts
+    assert ModelConfig().for_scenario("move").velocity_loss == 1.0  # strikes: the stroke's speed decides
+    assert ModelConfig().for_scenario("roll").velocity_loss == 0.0
+    assert ModelConfig().for_scenario("move", blended=False).velocity_loss == 0.0  # a baseline has no such loss
+    assert ModelConfig(velocity_loss=0.0).for_scenario("move").velocity_loss == 0.0  # set: kept
+    assert ModelConfig(velocity_loss=2.0).for_scenario("roll").velocity_loss == 2.0
+    # a record from before the scenario defaults trained without the loss, and resumes so
+    rec = tiny_record().to_json()
+    del rec["model"]["velocity_loss"]
+    assert RunRecord.from_json(rec, "old").model.velocity_loss == 0.0
 
 
 def test_the_image_of_object_comes_from_the_same_object_but_not_the_anchor():

@@ -313,7 +313,7 @@ class BlendedCNMP(nn.Module):
             mask = batch.present[rows, c]
             total = total + (nll * mask).sum() / len(mask)
             per[name] = ((nll * mask).sum() / mask.sum().clamp(min=1.0)).detach()
-        if self.cfg.velocity_loss > 0 and batch.target_pairs:
+        if self.cfg.velocity_loss and batch.target_pairs:  # None (a config no run resolved) is off too
             for a, _ in self.channels.agents:
                 rel = velocity_loss(pred[a].point()[0], batch.tgt_y[a], batch.present[:, self.names.index(a)])
                 total = total + self.cfg.velocity_loss * rel

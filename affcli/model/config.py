@@ -7,7 +7,7 @@ user's choices (a TOML file with [model] and [train] tables, or command-line fla
 from __future__ import annotations
 
 import tomllib
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 
 from affcli.errors import ConfigError
@@ -72,8 +72,10 @@ class ModelConfig:
     # between neighbouring grid points against the recorded one, as a squared error relative to the
     # batch's recorded changes. A point-wise NLL barely sees a strike's stroke, whose speed decides
     # how far the object rolls; this term is all stroke. Training then draws its target points in
-    # neighbouring pairs (Sampler.draw). 0 = off: the random stream and the loss of the runs before it
-    velocity_loss: float = 0.0
+    # neighbouring pairs (Sampler.draw). 0 = off: the random stream and the loss of the runs before it.
+    # None (the default) = the scenario's own default, SCENARIO_MODEL_DEFAULTS, resolved when a run
+    # starts (for_scenario) and stored resolved in its record
+    velocity_loss: float | None = None
 
     def validate(self, channels: Channels | None = None) -> ModelConfig:
         for name in ("latent", "hidden", "layers"):
@@ -87,7 +89,7 @@ class ModelConfig:
             raise ConfigError(f"model.modes must be in 1..8, got {self.modes}")
         if not 0 <= self.beta_nll <= 1:
             raise ConfigError(f"model.beta_nll must be in [0, 1], got {self.beta_nll}")
-        if not 0 <= self.velocity_loss <= 100:
+        if self.velocity_loss is not None and not 0 <= self.velocity_loss <= 100:
             raise ConfigError(f"model.velocity_loss must be in [0, 100], got {self.velocity_loss}")
         if not 0 < self.std_floor < 1:
             raise ConfigError(f"model.std_floor must be in (0, 1), got {self.std_floor}")
@@ -95,6 +97,20 @@ class ModelConfig:
             raise ConfigError(f"image size {channels.image_size} must be divisible by 8 (three stride-2 stages)")
         self.conv_channels = tuple(int(c) for c in self.conv_channels)
         return self
+
+    def for_scenario(self, scenario: str, blended: bool = True) -> ModelConfig:
+        """A copy with every setting left at None resolved: the scenario's default where it has one
+        (for the blended CNMP only: a baseline has no such loss), else off."""
+        own = SCENARIO_MODEL_DEFAULTS.get(scenario, {}) if blended else {}
+        return replace(self, **{f.name: own.get(f.name, 0.0) for f in fields(self) if getattr(self, f.name) is None})
+
+
+# model settings whose default depends on the scenario (ModelConfig fields left at None). move: a
+# strike's outcome is its stroke's speed, which the point-wise NLL barely sees; with velocity_loss 1.0
+# imitation rose from 71.7 to 80.5 % and the strikes from 46 to 67 % over 3 seeds, with the generation
+# errors unchanged (docs/model.md, "A loss on the actions' speed"). The other scenarios' outcomes do
+# not hinge on a few fast samples, and on roll it cost the effect 6 % on average over 3 seeds
+SCENARIO_MODEL_DEFAULTS: dict[str, dict[str, float]] = {"move": {"velocity_loss": 1.0}}
 
 
 @dataclass
@@ -219,7 +235,7 @@ def _check_type(where: str, key: str, value, default) -> None:
         ok = isinstance(value, bool)
     elif isinstance(default, int):
         ok = isinstance(value, int) and not isinstance(value, bool)
-    elif isinstance(default, float):
+    elif isinstance(default, float) or default is None:  # None: a number whose default the scenario sets
         ok = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
     elif isinstance(default, str):
         ok = isinstance(value, str)
@@ -232,7 +248,7 @@ def _check_type(where: str, key: str, value, default) -> None:
         ok = True
     if not ok:
         want = ("a list of names" if default == () else "a list of %d integers" % len(default) if isinstance(default, tuple)
-                else "a finite number" if isinstance(default, float) else "true or false" if isinstance(default, bool)
+                else "a finite number" if isinstance(default, float) or default is None else "true or false" if isinstance(default, bool)
                 else "an integer" if isinstance(default, int) else "a string")
         raise ConfigError(f"{where}: {key} must be {want}, got {value!r}")
 
