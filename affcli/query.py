@@ -275,15 +275,17 @@ class Predictor:
         return seconds, seconds * sigma
 
     def feasibility_many(self, givens: list[dict], agent: str, actions: list[np.ndarray] | None = None,
-                         thresholds: dict[str, float] | None = None) -> list[Feasibility]:
+                         thresholds: dict[str, float] | None = None, weights: dict | None = None) -> list[Feasibility]:
         """For each query (which gives the object image): can `agent` cause the effect it asks for?
         Its action (`actions`, default: generated from the query) goes back into the model with the
         object image, and the effect predicted for it is compared with the query's effect; beyond the
-        checkpoint's threshold (`thresholds` overrides them), it cannot. In one batched pass each."""
+        checkpoint's threshold (`thresholds` overrides them), it cannot. In one batched pass each.
+        `weights`: the query's blending weights (None: equal), for reading the requested effect as the
+        action was generated; the forward pass gives other channels and blends them equally."""
         thresholds = dict(self.record.feasibility) if thresholds is None else thresholds
         if any("object" not in g for g in givens):
             raise InputError("the feasibility check needs the object image among the given channels")
-        first = self.predict_many(givens, want=["effect"] if actions is not None else ["effect", agent])  # one pass
+        first = self.predict_many(givens, want=["effect"] if actions is not None else ["effect", agent], weights=weights)
         requested = [p["effect"].mean for p in first]
         if actions is None:
             actions = [p[agent].mean for p in first]

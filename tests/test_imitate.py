@@ -349,8 +349,14 @@ def test_query_weights_blend_the_imitation_query(move_run):
     robot, demos, run = move_run
     rows, cfg = im.load_demos(demos)
     predictor, givens = im.load_predictor(run), [im.demo_given(rows[1], 1)]
-    equal, weighted = (im.generate(predictor, givens, cfg, weights=w)[0].mean for w in (None, {"object": 0.8, "effect": 0.2}))
-    assert not np.allclose(equal, weighted)
+    w = {"object": 0.8, "effect": 0.2}
+    equal, weighted = (im.generate(predictor, givens, cfg, weights=v)[0] for v in (None, w))
+    assert not np.allclose(equal.mean, weighted.mean)
+    # the feasibility check reads the requested effect with the weights that generated the action
+    assert weighted.feasibility_distance == pytest.approx(
+        predictor.feasibility_many(givens, im.AGENT, [weighted.action], weights=w)[0].distance, rel=1e-6)
+    assert weighted.feasibility_distance != pytest.approx(
+        predictor.feasibility_many(givens, im.AGENT, [weighted.action])[0].distance, rel=1e-6)
     for args, message in ((["-c", str(run), "--weights", "xarm7=1"], "not a given channel"),
                           (["--nearest-rollout", str(robot), "--weights", "object=1"], "retrieval")):
         proc = run_cli("imitate", *args, "--demo", str(demos), "--index", "1", "--no-execute")

@@ -89,7 +89,7 @@ def query(
     pred = predictor.predict(given, want, w, T)
     if "object" in given:  # for every wanted agent: can it cause the effect asked for (its action's predicted effect)?
         for a in [c for c in pred.outputs if c in dict(predictor.channels.agents)]:
-            pred.feasibility[a] = predictor.feasibility_many([given], a, [pred.outputs[a].mean])[0]
+            pred.feasibility[a] = predictor.feasibility_many([given], a, [pred.outputs[a].mean], weights=w)[0]
     if out is not None:
         pred.save(out)
     summary = pred.summary()

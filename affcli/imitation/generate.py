@@ -173,9 +173,9 @@ def generate(predictor, givens: list[dict], cfg: dict, limits=None, duration: st
     mean and std, the mean brought within the joint limits (reported), and its playback duration
     (`duration`: ImitateConfig.duration). `limits`: (lower, upper, names) as `joint_limits()` gives
     them (the default). `weights`: the query's blending weights (None: equal). Then the feasibility
-    check (query.Predictor.feasibility_many, two more batched passes, equal weights): the effect the
-    query asks for as the model reads it, and each action (within the limits) back into the model with
-    the object image: is it predicted to cause that effect (`Generated.feasible`)?"""
+    check (query.Predictor.feasibility_many, two more batched passes): the effect the query asks for
+    as the model reads it with the same weights, and each action (within the limits) back into the
+    model with the object image: is it predicted to cause that effect (`Generated.feasible`)?"""
     lower, upper, names = joint_limits() if limits is None else limits
     timed = predictor.timed
     if duration == "model" and not timed:
@@ -191,6 +191,6 @@ def generate(predictor, givens: list[dict], cfg: dict, limits=None, duration: st
                              r.mean_std, r.mean_std_norm, r.threshold, r.ambiguous,
                              predictor.channels.action_channel == "measured"))
     if AGENT in predictor.record.feasibility and all("object" in g for g in givens):
-        for g, f in zip(out, predictor.feasibility_many(givens, AGENT, [g.action for g in out])):
+        for g, f in zip(out, predictor.feasibility_many(givens, AGENT, [g.action for g in out], weights=weights)):
             g.feasible, g.feasibility_distance = f.feasible, f.distance
     return out
