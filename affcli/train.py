@@ -214,7 +214,7 @@ def train_step(s: Session) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
                            image_of_object=tcfg.image_of_object, image_targets=tcfg.image_targets,
                            share_images=tcfg.share_images, speed_targets=tcfg.speed_targets,
                            speed_targets_on=tcfg.speed_targets_on,
-                           target_pairs=bool(s.record.model.velocity_loss)).to(s.device)
+                           target_pairs=bool(s.record.model.velocity_loss), image_target=tcfg.image_target).to(s.device)
     loss, per = s.model.loss(batch)
     for group in s.optimizer.param_groups:
         group["lr"] = lr_at(tcfg, s.step)

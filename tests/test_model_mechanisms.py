@@ -167,6 +167,21 @@ def test_the_image_of_object_comes_from_the_same_object_but_not_the_anchor():
     assert np.array_equal(ro.object[rows_own], ro.object[rows_other])  # the same object (same anchors)
     assert (rows_own != rows_other).mean() > 0.9  # but almost never the anchor's own image
     assert ro.train_mask()[rows_other].all()  # and only from the set's own rows
+    # image_target = "anchor": the image loss's target is the anchor's own image, the shown image and
+    # the random stream stay the same
+    scored = s.draw(np.random.default_rng(3), 500, 10, 5, 1.0, image_of_object=True, image_target="anchor")
+    assert torch.equal(scored.image, other.image) and torch.equal(scored.obs_y["effect"], other.obs_y["effect"])
+    assert np.array_equal(_image_rows(ro, scored.target_image), rows_own) and other.image_target is None
+    assert torch.equal(other.target_image, other.image)
+    from affcli.model.cnmp import BlendedCNMP
+    from affcli.model.config import ModelConfig
+
+    torch.manual_seed(0)
+    model = BlendedCNMP(s.channels, ModelConfig(latent=16, hidden=16, conv_channels=(4, 4, 4)))
+    _, per_shown = model.loss(other)
+    _, per_anchor = model.loss(scored)
+    assert float(per_shown["object"]) != pytest.approx(float(per_anchor["object"]))  # the image term scores the target
+    assert float(per_shown["effect"]) == pytest.approx(float(per_anchor["effect"]))  # and only it
 
 
 def test_one_mode_is_the_gaussian_and_two_modes_pick_the_explaining_one():

@@ -40,7 +40,7 @@ class Sampler:
     def draw(self, rng: np.random.Generator, batch_size: int, max_obs: int, n_targets: int, keep_prob: float,
              full: bool = False, final_obs_prob: float = 0.0, image_of_object: bool = False,
              image_targets: int = 0, share_images: bool = False, speed_targets: float = 0.0,
-             speed_targets_on: str = "all", target_pairs: bool = False) -> Batch:
+             speed_targets_on: str = "all", target_pairs: bool = False, image_target: str = "shown") -> Batch:
         """A training batch: random tuples, random channel subsets, random convex blending weights.
         final_obs_prob: the share of trajectory channels observed at their final point (t = 1) only.
         image_of_object: the object image comes from a random rollout of the anchor's object, not
@@ -53,12 +53,14 @@ class Sampler:
         speed (speed_target_index) rather than uniformly; speed_targets_on: in "all" trajectory
         channels or in the agents' ("actions") only. target_pairs: the first ceil(n_targets / 2)
         target indices i (capped at T - 2) each come with i + 1 (Batch.target_pairs; the velocity
-        loss compares the change between them)."""
+        loss compares the change between them). image_target: "shown" scores the decoded image
+        against the image the sample shows, "anchor" against the image of the rollout that gives its
+        effect (they differ only with image_of_object; see TrainConfig.image_target)."""
         parts, keys = [], []
         for s, ((src, _), b) in enumerate(zip(self.sources, _split_counts(batch_size, [w for _, w in self.sources]))):
             if b:
                 tup = rng.integers(src.n, size=b)
-                rows_s, present_s, image_row = src.gather(tup, rng, image_of_object, share_images)
+                rows_s, present_s, image_row = src.gather(tup, rng, image_of_object, share_images, image_target == "anchor")
                 parts.append((rows_s, present_s))
                 keys.append(image_row * len(self.sources) + s)  # one key per (source, image row)
         rows, present = _concat(parts)
@@ -89,6 +91,8 @@ class Sampler:
         if 0 < image_targets < B:
             batch.image_targets = torch.arange(0, B, B // image_targets)[:image_targets]
         batch.target_pairs = target_pairs
+        if "anchor_image" in rows:
+            batch.image_target = torch.from_numpy(rows["anchor_image"])
         return batch
 
     def fixed(self, ts_index: int, given: list[str], rng: np.random.Generator, n_obs: int) -> Batch:
@@ -199,7 +203,8 @@ class _Prepared:
                              else np.full(ro.n, np.nan, np.float32) for c in channels.traj}
 
     def gather(self, tup: np.ndarray, rng: np.random.Generator,
-               image_of_object: bool = False, share_images: bool = False) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]:
+               image_of_object: bool = False, share_images: bool = False,
+               anchor_image: bool = False) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]:
         """Rows of every channel for tuples `tup` (B,): (channel -> (B, ...) arrays, present (B, C),
         the store row (B,) each image comes from).
 
@@ -210,7 +215,9 @@ class _Prepared:
         the image only, 0.011 rad on training rollouts, 0.084 on held-out ones).
         share_images (with image_of_object): one random rollout per object for the whole call, so
         that the samples of one object show one image and the encoder runs once per object (a batch
-        still shows each object's rollouts at random from one step to the next)."""
+        still shows each object's rollouts at random from one step to the next).
+        anchor_image: also the anchor's own image (rows["anchor_image"]), the image loss's target
+        under TrainConfig.image_target = "anchor" (no draw: the random stream is the same)."""
         B = len(tup)
         anchor = self.flat[tup, (rng.random(B) * self.flat_counts[tup]).astype(np.int64)]
         image_row = anchor
@@ -222,6 +229,8 @@ class _Prepared:
                 u = rng.random(B)
             image_row = self.obj_rows[o, (u * self.obj_counts[o]).astype(np.int64)]
         rows = {"object": self.depth[image_row], "effect": self.traj["effect"][anchor]}
+        if anchor_image:
+            rows["anchor_image"] = self.depth[anchor]
         if self.duration:
             rows[duration_key("effect")] = self.duration["effect"][anchor]
         present = [np.ones(B, bool), np.ones(B, bool)]

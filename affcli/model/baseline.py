@@ -153,7 +153,7 @@ class ConcatBaseline(nn.Module):
         per = {}
         for c, name in enumerate(self.names):
             if name == "object":
-                loss = self._point_loss(batch.image, *image)
+                loss = self._point_loss(batch.target_image, *image)
             else:
                 (m_now, s_now), (m_next, s_next) = traj[name]
                 y_next = take_steps(grids[name], nxt)

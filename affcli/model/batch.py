@@ -35,6 +35,10 @@ class Batch:
     # training batches for the velocity loss: the target points come in neighbouring pairs, (i, i + 1)
     # on the time grid at positions (2k, 2k + 1) of the target axis
     target_pairs: bool = False
+    # training batches: the image the loss compares the decoded one with, where it is not the shown
+    # `image` (TrainConfig.image_target = "anchor": the image of the rollout that gives the effect),
+    # (B, 1, H, W); None = `image` itself
+    image_target: torch.Tensor | None = None
 
     def to(self, device) -> Batch:
         move = lambda d: {k: v.to(device) for k, v in d.items()}  # noqa: E731
@@ -42,7 +46,12 @@ class Batch:
         return Batch(self.image.to(device), move(self.obs_t), move(self.obs_y), move(self.obs_mask),
                      move(self.tgt_t), move(self.tgt_y), self.present.to(device), self.weights.to(device), self.tuples,
                      opt(self.unique_image), opt(self.image_of), opt(self.image_targets),
-                     None if self.duration is None else move(self.duration), self.target_pairs)
+                     None if self.duration is None else move(self.duration), self.target_pairs, opt(self.image_target))
+
+    @property
+    def target_image(self) -> torch.Tensor:
+        """(B, 1, H, W) the image the loss scores the decoded image against."""
+        return self.image if self.image_target is None else self.image_target
 
     def encoder_images(self) -> tuple[torch.Tensor, torch.Tensor | None]:
         """The images the encoder reads and, when they are the distinct ones, each sample's index into them."""

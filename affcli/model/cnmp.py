@@ -308,7 +308,7 @@ class BlendedCNMP(nn.Module):
         per = {}
         for c, name in enumerate(self.names):
             rows = batch.image_targets if name == "object" and batch.image_targets is not None else slice(None)
-            y = batch.image[rows] if name == "object" else batch.tgt_y[name]
+            y = batch.target_image[rows] if name == "object" else batch.tgt_y[name]
             nll = mixture_nll(y, pred[name], self.cfg.beta_nll)  # (B,) or (k,) for the image
             mask = batch.present[rows, c]
             total = total + (nll * mask).sum() / len(mask)

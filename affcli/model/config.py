@@ -149,6 +149,13 @@ class TrainConfig:
     # the object image of a training sample comes from a random rollout of the same object, not from
     # the rollout that gives the effect: its start-pose noise must not name the rollout (Sampler.draw)
     image_of_object: bool = True
+    # with image_of_object: which image the decoded image is scored against. "shown": the image the
+    # sample shows (the random rollout's), so the decoder can only learn the object's image averaged
+    # over its rollouts' start poses. "anchor": the image of the rollout that gives the effect, as the
+    # evaluation scores it; where an agent's action comes from that rollout (move's single-rollout
+    # tuples) the action says where the object stood, and the decoder can learn it. The encoder still
+    # sees the other rollout's image only, so the image names no rollout
+    image_target: str = "shown"
     # with image_of_object: the samples of one object in a batch share one random image of it, so
     # the image encoder runs once per object instead of once per distinct image (docs/performance.md;
     # off by default for the same reason as image_targets)
@@ -182,6 +189,8 @@ class TrainConfig:
             raise ConfigError(f"train.final_obs_prob must be in [0, 1], got {self.final_obs_prob}")
         if not 0 <= self.speed_targets <= 1:
             raise ConfigError(f"train.speed_targets must be in [0, 1], got {self.speed_targets}")
+        if self.image_target not in ("shown", "anchor"):
+            raise ConfigError(f"train.image_target must be shown or anchor, got {self.image_target!r}")
         if self.speed_targets_on not in ("all", "actions"):
             raise ConfigError(f"train.speed_targets_on must be all or actions, got {self.speed_targets_on!r}")
         self.val_objects = tuple(str(v) for v in self.val_objects)
