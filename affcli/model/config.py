@@ -107,9 +107,9 @@ class ModelConfig:
 
 # model settings whose default depends on the scenario (ModelConfig fields left at None). move: a
 # strike's outcome is its stroke's speed, which the point-wise NLL barely sees; with velocity_loss 1.0
-# imitation rose from 71.7 to 80.5 % and the strikes from 46 to 67 % over 3 seeds, with the generation
-# errors unchanged (docs/model.md, "A loss on the actions' speed"). The other scenarios' outcomes do
-# not hinge on a few fast samples, and on roll it cost the effect 6 % on average over 3 seeds
+# the move report's imitation rose from 71.7 to 76.3 % and its strikes from 46 to 59 % (3 seeds), the
+# generation errors within 2 % (docs/model.md, "A loss on the actions' speed"). The other scenarios'
+# outcomes do not hinge on a few fast samples, and on roll it cost the effect 6 % on average (3 seeds)
 SCENARIO_MODEL_DEFAULTS: dict[str, dict[str, float]] = {"move": {"velocity_loss": 1.0}}
 
 
