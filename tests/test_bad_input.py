@@ -526,6 +526,8 @@ case("train_config_lr_nan", ["train", STORE, *TOUT, *tcfg(TINY_STEPS2 + "lr = na
 case("train_config_keep_prob_zero", ["train", STORE, *TOUT, *tcfg(TINY_STEPS2 + "keep_prob = 0.0\n")], "run")
 case("train_config_speed_targets_above_one", ["train", STORE, *TOUT, *tcfg(TINY_STEPS2 + "speed_targets = 1.5\n")], "run")
 case("train_config_device_tpu", ["train", STORE, *TOUT, *tcfg(TINY_STEPS2 + 'device = "tpu"\n')], "run")
+case("train_config_image_target_unknown", ["train", STORE, *TOUT, *tcfg(TINY_STEPS2 + 'image_target = "pose"\n')], "run")
+case("train_config_velocity_loss_text", ["train", STORE, *TOUT, *tcfg(TINY_STEPS2.replace("[model]\n", '[model]\nvelocity_loss = "on"\n'))], "run")
 case("train_config_velocity_loss_negative", ["train", STORE, *TOUT, *tcfg(TINY_STEPS2.replace("[model]\n", "[model]\nvelocity_loss = -1.0\n"))], "run")
 case("train_config_time_frequencies_big", ["train", STORE, *TOUT, *tcfg(TINY_STEPS2.replace("[model]\n", "[model]\ntime_frequencies = 99\n"))], "run")
 case("train_out_is_file", ["train", STORE, "--out", USER_FILE, *TCFG])
