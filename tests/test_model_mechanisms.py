@@ -173,6 +173,15 @@ def test_the_image_of_object_comes_from_the_same_object_but_not_the_anchor():
     assert torch.equal(scored.image, other.image) and torch.equal(scored.obs_y["effect"], other.obs_y["effect"])
     assert np.array_equal(_image_rows(ro, scored.target_image), rows_own) and other.image_target is None
     assert torch.equal(other.target_image, other.image)
+    # image_target = "action": the image of a given action's rollout (here the anchor: a tuple is one
+    # rollout), the shown image where no action is given
+    shown, anchor, act = (s.draw(np.random.default_rng(3), 500, 10, 5, 0.5, image_of_object=True, image_target=m)
+                          for m in ("shown", "anchor", "action"))
+    given = (act.weights[:, s.names.index("ur10")] > 0).numpy()
+    rows_target = _image_rows(ro, act.target_image)
+    assert given.any() and (~given).any() and torch.equal(act.image, shown.image)
+    assert np.array_equal(rows_target[given], _image_rows(ro, anchor.target_image)[given])
+    assert np.array_equal(rows_target[~given], _image_rows(ro, shown.image)[~given])
     from affcli.model.cnmp import BlendedCNMP
     from affcli.model.config import ModelConfig
 

@@ -55,12 +55,13 @@ class Sampler:
         target indices i (capped at T - 2) each come with i + 1 (Batch.target_pairs; the velocity
         loss compares the change between them). image_target: "shown" scores the decoded image
         against the image the sample shows, "anchor" against the image of the rollout that gives its
-        effect (they differ only with image_of_object; see TrainConfig.image_target)."""
+        effect, "action" against that of a given action's rollout (they differ only with
+        image_of_object; see TrainConfig.image_target and _image_target)."""
         parts, keys = [], []
         for s, ((src, _), b) in enumerate(zip(self.sources, _split_counts(batch_size, [w for _, w in self.sources]))):
             if b:
                 tup = rng.integers(src.n, size=b)
-                rows_s, present_s, image_row = src.gather(tup, rng, image_of_object, share_images, image_target == "anchor")
+                rows_s, present_s, image_row = src.gather(tup, rng, image_of_object, share_images, image_target != "shown")
                 parts.append((rows_s, present_s))
                 keys.append(image_row * len(self.sources) + s)  # one key per (source, image row)
         rows, present = _concat(parts)
@@ -91,9 +92,24 @@ class Sampler:
         if 0 < image_targets < B:
             batch.image_targets = torch.arange(0, B, B // image_targets)[:image_targets]
         batch.target_pairs = target_pairs
-        if "anchor_image" in rows:
-            batch.image_target = torch.from_numpy(rows["anchor_image"])
+        if image_target != "shown":
+            batch.image_target = torch.from_numpy(self._image_target(rows, weights > 0, image_target))
         return batch
+
+    def _image_target(self, rows: dict, given: np.ndarray, mode: str) -> np.ndarray:
+        """(B, H, W) images the decoded image is scored against: the anchor's ("anchor"), or, for a
+        sample given an agent's action, the image of that action's rollout (the first given agent in
+        channel order) and the shown image for the others ("action")."""
+        if mode == "anchor":
+            return rows["image_of/anchor"]
+        target = rows["object"].copy()
+        done = np.zeros(len(target), bool)
+        for c, name in enumerate(self.names):
+            if self.agent_cols[c]:
+                use = given[:, c] & ~done
+                target[use] = rows[f"image_of/{name}"][use]
+                done |= use
+        return target
 
     def fixed(self, ts_index: int, given: list[str], rng: np.random.Generator, n_obs: int) -> Batch:
         """Every tuple of source `ts_index` once, with `given` channels (where present) at equal
@@ -204,7 +220,7 @@ class _Prepared:
 
     def gather(self, tup: np.ndarray, rng: np.random.Generator,
                image_of_object: bool = False, share_images: bool = False,
-               anchor_image: bool = False) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]:
+               source_images: bool = False) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]:
         """Rows of every channel for tuples `tup` (B,): (channel -> (B, ...) arrays, present (B, C),
         the store row (B,) each image comes from).
 
@@ -216,8 +232,9 @@ class _Prepared:
         share_images (with image_of_object): one random rollout per object for the whole call, so
         that the samples of one object show one image and the encoder runs once per object (a batch
         still shows each object's rollouts at random from one step to the next).
-        anchor_image: also the anchor's own image (rows["anchor_image"]), the image loss's target
-        under TrainConfig.image_target = "anchor" (no draw: the random stream is the same)."""
+        source_images: also the image of the rollout each trajectory comes from (rows["image_of/anchor"]
+        for the effect's, rows["image_of/AGENT"] for each agent's), the candidates for the image
+        loss's target (TrainConfig.image_target; no draw: the random stream is the same)."""
         B = len(tup)
         anchor = self.flat[tup, (rng.random(B) * self.flat_counts[tup]).astype(np.int64)]
         image_row = anchor
@@ -229,8 +246,8 @@ class _Prepared:
                 u = rng.random(B)
             image_row = self.obj_rows[o, (u * self.obj_counts[o]).astype(np.int64)]
         rows = {"object": self.depth[image_row], "effect": self.traj["effect"][anchor]}
-        if anchor_image:
-            rows["anchor_image"] = self.depth[anchor]
+        if source_images:
+            rows["image_of/anchor"] = self.depth[anchor]
         if self.duration:
             rows[duration_key("effect")] = self.duration["effect"][anchor]
         present = [np.ones(B, bool), np.ones(B, bool)]
@@ -241,6 +258,8 @@ class _Prepared:
                 rows[a] = np.zeros((B, self.T, self.dofs[a]), np.float32)  # masked out: never read
                 if self.duration:
                     rows[duration_key(a)] = np.full(B, np.nan, np.float32)
+                if source_images:  # never the target (never given), but every source has the key
+                    rows[f"image_of/{a}"] = self.depth[anchor]
                 continue
             count = self.ts.counts[tup, code]
             pick = self.ts.members[tup, code, (u * np.maximum(count, 1)).astype(np.int64)]
@@ -248,6 +267,8 @@ class _Prepared:
             present.append(has)
             row = np.where(has, pick, anchor)
             rows[a] = self.traj[a][row]
+            if source_images:
+                rows[f"image_of/{a}"] = self.depth[row]
             if self.duration:
                 rows[duration_key(a)] = self.duration[a][row]
         return rows, np.stack(present, axis=1), image_row

@@ -153,8 +153,11 @@ class TrainConfig:
     # sample shows (the random rollout's), so the decoder can only learn the object's image averaged
     # over its rollouts' start poses. "anchor": the image of the rollout that gives the effect, as the
     # evaluation scores it; where an agent's action comes from that rollout (move's single-rollout
-    # tuples) the action says where the object stood, and the decoder can learn it. The encoder still
-    # sees the other rollout's image only, so the image names no rollout
+    # tuples) the action says where the object stood, and the decoder can learn it; but the latent is
+    # then asked for a pose that the effect and another rollout's image cannot tell (docs/model.md).
+    # "action": for a sample given an agent's action, the image of that action's rollout; the shown
+    # image for the others. The encoder still sees the other rollout's image only, so the image names
+    # no rollout
     image_target: str = "shown"
     # with image_of_object: the samples of one object in a batch share one random image of it, so
     # the image encoder runs once per object instead of once per distinct image (docs/performance.md;
@@ -189,8 +192,8 @@ class TrainConfig:
             raise ConfigError(f"train.final_obs_prob must be in [0, 1], got {self.final_obs_prob}")
         if not 0 <= self.speed_targets <= 1:
             raise ConfigError(f"train.speed_targets must be in [0, 1], got {self.speed_targets}")
-        if self.image_target not in ("shown", "anchor"):
-            raise ConfigError(f"train.image_target must be shown or anchor, got {self.image_target!r}")
+        if self.image_target not in ("shown", "anchor", "action"):
+            raise ConfigError(f"train.image_target must be shown, anchor or action, got {self.image_target!r}")
         if self.speed_targets_on not in ("all", "actions"):
             raise ConfigError(f"train.speed_targets_on must be all or actions, got {self.speed_targets_on!r}")
         self.val_objects = tuple(str(v) for v in self.val_objects)
