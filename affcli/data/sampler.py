@@ -97,7 +97,7 @@ class Sampler:
         return batch
 
     def _image_target(self, rows: dict, given: np.ndarray, mode: str) -> np.ndarray:
-        """(B, H, W) images the decoded image is scored against: the anchor's ("anchor"), or, for a
+        """(B, 1, H, W) images the decoded image is scored against: the anchor's ("anchor"), or, for a
         sample given an agent's action, the image of that action's rollout (the first given agent in
         channel order) and the shown image for the others ("action")."""
         if mode == "anchor":

@@ -36,8 +36,8 @@ class Batch:
     # on the time grid at positions (2k, 2k + 1) of the target axis
     target_pairs: bool = False
     # training batches: the image the loss compares the decoded one with, where it is not the shown
-    # `image` (TrainConfig.image_target = "anchor": the image of the rollout that gives the effect),
-    # (B, 1, H, W); None = `image` itself
+    # `image` (TrainConfig.image_target "anchor" or "action": Sampler._image_target), (B, 1, H, W);
+    # None = `image` itself
     image_target: torch.Tensor | None = None
 
     def to(self, device) -> Batch:
