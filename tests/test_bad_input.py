@@ -529,6 +529,7 @@ case("train_config_device_tpu", ["train", STORE, *TOUT, *tcfg(TINY_STEPS2 + 'dev
 case("train_config_image_target_unknown", ["train", STORE, *TOUT, *tcfg(TINY_STEPS2 + 'image_target = "pose"\n')], "run")
 case("train_config_velocity_loss_text", ["train", STORE, *TOUT, *tcfg(TINY_STEPS2.replace("[model]\n", '[model]\nvelocity_loss = "on"\n'))], "run")
 case("train_config_velocity_loss_negative", ["train", STORE, *TOUT, *tcfg(TINY_STEPS2.replace("[model]\n", "[model]\nvelocity_loss = -1.0\n"))], "run")
+case("train_config_hidden_fraction", ["train", STORE, *TOUT, *tcfg(TINY_STEPS2.replace("[model]\n", "[model]\nhidden = 64.5\n"))], "run")
 case("train_config_time_frequencies_big", ["train", STORE, *TOUT, *tcfg(TINY_STEPS2.replace("[model]\n", "[model]\ntime_frequencies = 99\n"))], "run")
 case("train_out_is_file", ["train", STORE, "--out", USER_FILE, *TCFG])
 case("train_out_under_file", ["train", STORE, "--out", UNDER_FILE, *TCFG])

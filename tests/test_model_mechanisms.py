@@ -142,9 +142,18 @@ def test_the_velocity_loss_pairs_neighbouring_targets_and_scores_the_predicted_c
     assert (total - total_off).item() == pytest.approx(2.0 * float(per["velocity/ur10"]), rel=1e-4)
 
 
-def test_the_velocity_loss_default_is_the_scenarios_and_a_users_value_wins():
-    from affcli.model.config import ModelConfig
+def test_the_velocity_loss_and_width_defaults_are_the_scenarios_and_a_users_value_wins():
+    from affcli.model.config import ConfigError, ModelConfig, from_dict
     from affcli.run_record import RunRecord
+
+    # the MLPs' width: 256 on move (its strike strokes: docs/model.md), 128 elsewhere and for baselines
+    assert ModelConfig().hidden is None
+    assert ModelConfig().for_scenario("move").hidden == 256 and ModelConfig().for_scenario("grasp").hidden == 128
+    assert ModelConfig().for_scenario("move", blended=False).hidden == 128
+    assert ModelConfig(hidden=64).for_scenario("move").hidden == 64
+    assert from_dict(ModelConfig, {"hidden": 96}, "cfg").hidden == 96
+    with pytest.raises(ConfigError, match="hidden must be an integer"):  # its general default's type
+        from_dict(ModelConfig, {"hidden": 96.5}, "cfg")
 
     assert ModelConfig().velocity_loss is None  # left to the scenario until a run starts
     assert ModelConfig().for_scenario("move").velocity_loss == 1.0  # strikes: the stroke's speed decides

@@ -61,7 +61,9 @@ class Channels:
 @dataclass
 class ModelConfig:
     latent: int = 128  # size of every channel's latent and of the blended L^F
-    hidden: int = 128  # width of the trajectory encoder/decoder MLPs
+    # width of the trajectory encoder/decoder MLPs; None (the default): the scenario's own
+    # (SCENARIO_MODEL_DEFAULTS), else 128, resolved when a run starts like velocity_loss below
+    hidden: int | None = None
     layers: int = 3  # linear layers per trajectory encoder and decoder
     conv_channels: tuple[int, int, int] = (16, 32, 64)  # image encoder/decoder feature maps (3 stride-2 stages)
     std_floor: float = 0.01  # added to softplus(raw std), in normalised units: keeps the NLL finite
@@ -79,7 +81,7 @@ class ModelConfig:
 
     def validate(self, channels: Channels | None = None) -> ModelConfig:
         for name in ("latent", "hidden", "layers"):
-            if int(getattr(self, name)) < 1:
+            if getattr(self, name) is not None and int(getattr(self, name)) < 1:
                 raise ConfigError(f"model.{name} must be ≥ 1, got {getattr(self, name)}")
         if len(self.conv_channels) != 3 or min(self.conv_channels) < 1:
             raise ConfigError(f"model.conv_channels must be three positive ints, got {self.conv_channels}")
@@ -100,17 +102,23 @@ class ModelConfig:
 
     def for_scenario(self, scenario: str, blended: bool = True) -> ModelConfig:
         """A copy with every setting left at None resolved: the scenario's default where it has one
-        (for the blended CNMP only: a baseline has no such loss), else off."""
-        own = SCENARIO_MODEL_DEFAULTS.get(scenario, {}) if blended else {}
-        return replace(self, **{f.name: own.get(f.name, 0.0) for f in fields(self) if getattr(self, f.name) is None})
+        (for the blended CNMP only: the baselines are the published recipes, and have no such loss),
+        else the general one (BASE_MODEL_DEFAULTS)."""
+        own = {**BASE_MODEL_DEFAULTS, **(SCENARIO_MODEL_DEFAULTS.get(scenario, {}) if blended else {})}
+        return replace(self, **{f.name: own[f.name] for f in fields(self) if getattr(self, f.name) is None})
 
 
-# model settings whose default depends on the scenario (ModelConfig fields left at None). move: a
-# strike's outcome is its stroke's speed, which the point-wise NLL barely sees; with velocity_loss 1.0
-# the move report's imitation rose from 71.7 to 76.3 % and its strikes from 46 to 59 % (3 seeds), the
-# generation errors within 2 % (docs/model.md, "A loss on the actions' speed"). The other scenarios'
-# outcomes do not hinge on a few fast samples, and on roll it cost the effect 6 % on average (3 seeds)
-SCENARIO_MODEL_DEFAULTS: dict[str, dict[str, float]] = {"move": {"velocity_loss": 1.0}}
+# model settings whose default depends on the scenario (ModelConfig fields left at None), and their
+# value everywhere else. move: a strike's outcome is its stroke's speed, which the point-wise NLL
+# barely sees; with velocity_loss 1.0 the move report's imitation rose from 71.7 to 76.3 % and its
+# strikes from 46 to 59 % (3 seeds), the generation errors within 2 % (docs/model.md, "A loss on the
+# actions' speed"). The other scenarios' outcomes do not hinge on a few fast samples, and on roll it
+# cost the effect 6 % on average (3 seeds). hidden 256 on move: with 128 the decoder rounded the
+# strike's stroke off (4-10 of 100 samples: 2 samples wider, its peak speed 7 % low on the lying
+# cylinder) even on training rollouts; twice as wide, the stroke's width and peak are the recorded
+# ones (docs/model.md, "A wider trajectory MLP on move")
+BASE_MODEL_DEFAULTS: dict[str, float | int] = {"velocity_loss": 0.0, "hidden": 128}
+SCENARIO_MODEL_DEFAULTS: dict[str, dict[str, float | int]] = {"move": {"velocity_loss": 1.0, "hidden": 256}}
 
 
 @dataclass
@@ -230,7 +238,8 @@ def from_dict(cls, obj: dict, where: str):
     unknown = sorted(set(obj) - names)
     if unknown:
         raise ConfigError(f"{where}: unknown keys {unknown} (known: {sorted(names)})")
-    defaults = {f.name: f.default for f in fields(cls)}
+    # a setting whose default the scenario sets (None) has the type of its general default
+    defaults = {f.name: BASE_MODEL_DEFAULTS.get(f.name) if f.default is None else f.default for f in fields(cls)}
     for key, value in obj.items():
         _check_type(where, key, value, defaults[key])
     try:
@@ -247,7 +256,7 @@ def _check_type(where: str, key: str, value, default) -> None:
         ok = isinstance(value, bool)
     elif isinstance(default, int):
         ok = isinstance(value, int) and not isinstance(value, bool)
-    elif isinstance(default, float) or default is None:  # None: a number whose default the scenario sets
+    elif isinstance(default, float):
         ok = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
     elif isinstance(default, str):
         ok = isinstance(value, str)
