@@ -238,8 +238,9 @@ def from_dict(cls, obj: dict, where: str):
     unknown = sorted(set(obj) - names)
     if unknown:
         raise ConfigError(f"{where}: unknown keys {unknown} (known: {sorted(names)})")
-    # a setting whose default the scenario sets (None) has the type of its general default
-    defaults = {f.name: BASE_MODEL_DEFAULTS.get(f.name) if f.default is None else f.default for f in fields(cls)}
+    defaults = {f.name: f.default for f in fields(cls)}
+    if cls is ModelConfig:  # a setting whose default the scenario sets (None) has its general default's type
+        defaults.update(BASE_MODEL_DEFAULTS)
     for key, value in obj.items():
         _check_type(where, key, value, defaults[key])
     try:
@@ -269,7 +270,7 @@ def _check_type(where: str, key: str, value, default) -> None:
         ok = True
     if not ok:
         want = ("a list of names" if default == () else "a list of %d integers" % len(default) if isinstance(default, tuple)
-                else "a finite number" if isinstance(default, float) or default is None else "true or false" if isinstance(default, bool)
+                else "a finite number" if isinstance(default, float) else "true or false" if isinstance(default, bool)
                 else "an integer" if isinstance(default, int) else "a string")
         raise ConfigError(f"{where}: {key} must be {want}, got {value!r}")
 
