@@ -17,16 +17,16 @@ from pathlib import Path
 import torch
 
 
-def session(dataset: Path, batch_size: int, seed: int = 0, hidden: int | None = None, **train):
+def session(dataset: Path, batch_size: int, seed: int = 0, hidden: int | None = None, layers: int | None = None, **train):
     """A training session at the defaults (the batch-1 reference: every sample's image decoded);
-    `hidden`: the trajectory MLPs' width (None: the scenario's default)."""
+    `hidden`, `layers`: the trajectory MLPs' width and depth (None: the scenario's default)."""
     from affcli.model.config import ModelConfig, TrainConfig
     from affcli.train import build_session, new_record
 
     tcfg = TrainConfig(batch_size=batch_size, seed=seed, **train)
     if batch_size == 1:
         tcfg.image_targets = 0
-    return build_session(new_record(dataset, ModelConfig(hidden=hidden), tcfg)), tcfg
+    return build_session(new_record(dataset, ModelConfig(hidden=hidden, layers=layers), tcfg)), tcfg
 
 
 def step(s, tcfg) -> None:
@@ -65,17 +65,22 @@ def curve(s, tcfg, budget: float, channel: str, every_s: float) -> list[tuple[fl
     return out
 
 
-def compare_widths(dataset: Path, widths: list[int], seconds: float, repeats: int) -> dict:
-    """Batched steps/s at each trajectory-MLP width, measured in turn (w1, w2, ..., w1, w2, ...) so that
-    a change of the machine's load falls on every width alike; medians, and each one's ratio to the first."""
-    sessions = {w: session(dataset, 64, hidden=w) for w in widths}
-    runs: dict[int, list[float]] = {w: [] for w in widths}
+def compare_widths(dataset: Path, shapes: list[str], seconds: float, repeats: int) -> dict:
+    """Batched steps/s at each trajectory-MLP shape ("WIDTH" or "WIDTHxLAYERS", e.g. 256x4; an
+    omitted depth is the scenario's), measured in turn (s1, s2, ..., s1, s2, ...) so that a change of
+    the machine's load falls on every shape alike; medians, and each one's ratio to the first."""
+    def parse(shape: str) -> dict:
+        width, _, layers = shape.partition("x")
+        return {"hidden": int(width), "layers": int(layers) if layers else None}
+
+    sessions = {k: session(dataset, 64, **parse(k)) for k in shapes}
+    runs: dict[str, list[float]] = {k: [] for k in shapes}
     for _ in range(repeats):
-        for w, (s, tcfg) in sessions.items():
-            runs[w].append(throughput(s, tcfg, seconds)["steps_per_s"])
-    med = {w: statistics.median(v) for w, v in runs.items()}
+        for k, (s, tcfg) in sessions.items():
+            runs[k].append(throughput(s, tcfg, seconds)["steps_per_s"])
+    med = {k: statistics.median(v) for k, v in runs.items()}
     return {"dataset": str(dataset), "torch_threads": torch.get_num_threads(), "steps_per_s": runs,
-            "median_steps_per_s": med, "time_per_step_vs_first": {w: med[widths[0]] / m for w, m in med.items()}}
+            "median_steps_per_s": med, "time_per_step_vs_first": {k: med[shapes[0]] / m for k, m in med.items()}}
 
 
 def main() -> None:
@@ -88,12 +93,13 @@ def main() -> None:
     ap.add_argument("--image-targets", type=int, default=None, help="batched loop: [train] image_targets (default: the default)")
     ap.add_argument("--share-images", type=int, choices=(0, 1), default=None, help="batched loop: [train] share_images")
     ap.add_argument("--lr", type=float, default=None, help="batched loop: [train] lr (the batch-1 reference keeps the default)")
-    ap.add_argument("--widths", default=None, help="only the batched loop at these [model] hidden widths (e.g. 128,256), "
-                    "interleaved --repeats times in one run: steps/s per width (medians) and their ratio to the first")
-    ap.add_argument("--repeats", type=int, default=3, help="with --widths: measurements per width")
+    ap.add_argument("--widths", default=None, help="only the batched loop at these [model] hidden widths, each with an "
+                    "optional xLAYERS depth (e.g. 128,256 or 256x3,256x4), interleaved --repeats times in one run: "
+                    "steps/s per shape (medians) and their ratio to the first")
+    ap.add_argument("--repeats", type=int, default=3, help="with --widths: measurements per shape")
     a = ap.parse_args()
     if a.widths:
-        print(json.dumps(compare_widths(a.dataset, [int(w) for w in a.widths.split(",")], a.seconds, a.repeats), indent=1))
+        print(json.dumps(compare_widths(a.dataset, a.widths.split(","), a.seconds, a.repeats), indent=1))
         return
     opts = {k: v for k, v in (("image_targets", a.image_targets), ("lr", a.lr),
                               ("share_images", None if a.share_images is None else bool(a.share_images))) if v is not None}

@@ -221,8 +221,8 @@ def test_query_benchmark_runs_in_its_smallest_setting(grasp_run, small_grasp):
 def test_train_benchmark_runs_in_its_smallest_setting(small_insert):
     res = _bench("bench_train.py", "--dataset", str(small_insert), "--seconds", "1")
     assert res["batched"]["steps"] > 0 and res["batch1_reference"]["steps"] > 0 and res["tuples_per_s_ratio"] > 0
-    widths = _bench("bench_train.py", "--dataset", str(small_insert), "--widths", "16,32", "--seconds", "0.5", "--repeats", "2")
-    assert [len(v) for v in widths["steps_per_s"].values()] == [2, 2] and widths["time_per_step_vs_first"]["16"] == 1.0
+    widths = _bench("bench_train.py", "--dataset", str(small_insert), "--widths", "16,32,32x4", "--seconds", "0.5", "--repeats", "2")
+    assert {k: len(v) for k, v in widths["steps_per_s"].items()} == {"16": 2, "32": 2, "32x4": 2} and widths["time_per_step_vs_first"]["16"] == 1.0
 
 
 def test_collect_benchmark_runs_in_its_smallest_setting():
