@@ -26,7 +26,8 @@ def session(dataset: Path, batch_size: int, seed: int = 0, hidden: int | None = 
     tcfg = TrainConfig(batch_size=batch_size, seed=seed, **train)
     if batch_size == 1:
         tcfg.image_targets = 0
-    return build_session(new_record(dataset, ModelConfig(hidden=hidden, layers=layers), tcfg)), tcfg
+    shape = {"hidden": hidden, **({} if layers is None else {"layers": layers})}  # ModelConfig.layers has no None
+    return build_session(new_record(dataset, ModelConfig(**shape), tcfg)), tcfg
 
 
 def step(s, tcfg) -> None:
