@@ -17,17 +17,16 @@ from pathlib import Path
 import torch
 
 
-def session(dataset: Path, batch_size: int, seed: int = 0, hidden: int | None = None, layers: int | None = None, **train):
+def session(dataset: Path, batch_size: int, seed: int = 0, model: dict | None = None, **train):
     """A training session at the defaults (the batch-1 reference: every sample's image decoded);
-    `hidden`, `layers`: the trajectory MLPs' width and depth (None: the scenario's default)."""
+    `model`: [model] settings that differ from them (e.g. {"hidden": 256, "layers": 4})."""
     from affcli.model.config import ModelConfig, TrainConfig
     from affcli.train import build_session, new_record
 
     tcfg = TrainConfig(batch_size=batch_size, seed=seed, **train)
     if batch_size == 1:
         tcfg.image_targets = 0
-    shape = {"hidden": hidden, **({} if layers is None else {"layers": layers})}  # ModelConfig.layers has no None
-    return build_session(new_record(dataset, ModelConfig(**shape), tcfg)), tcfg
+    return build_session(new_record(dataset, ModelConfig(**(model or {})), tcfg)), tcfg
 
 
 def step(s, tcfg) -> None:
@@ -66,15 +65,15 @@ def curve(s, tcfg, budget: float, channel: str, every_s: float) -> list[tuple[fl
     return out
 
 
-def compare_widths(dataset: Path, shapes: list[str], seconds: float, repeats: int) -> dict:
+def compare_shapes(dataset: Path, shapes: list[str], seconds: float, repeats: int) -> dict:
     """Batched steps/s at each trajectory-MLP shape ("WIDTH" or "WIDTHxLAYERS", e.g. 256x4; an
     omitted depth is the scenario's), measured in turn (s1, s2, ..., s1, s2, ...) so that a change of
     the machine's load falls on every shape alike; medians, and each one's ratio to the first."""
-    def parse(shape: str) -> dict:
+    def parse(shape: str) -> dict:  # "256x4" -> {"hidden": 256, "layers": 4}; "256" -> {"hidden": 256}
         width, _, layers = shape.partition("x")
-        return {"hidden": int(width), "layers": int(layers) if layers else None}
+        return {"hidden": int(width), **({"layers": int(layers)} if layers else {})}
 
-    sessions = {k: session(dataset, 64, **parse(k)) for k in shapes}
+    sessions = {k: session(dataset, 64, model=parse(k)) for k in shapes}
     runs: dict[str, list[float]] = {k: [] for k in shapes}
     for _ in range(repeats):
         for k, (s, tcfg) in sessions.items():
@@ -100,7 +99,7 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3, help="with --widths: measurements per shape")
     a = ap.parse_args()
     if a.widths:
-        print(json.dumps(compare_widths(a.dataset, a.widths.split(","), a.seconds, a.repeats), indent=1))
+        print(json.dumps(compare_shapes(a.dataset, a.widths.split(","), a.seconds, a.repeats), indent=1))
         return
     opts = {k: v for k, v in (("image_targets", a.image_targets), ("lr", a.lr),
                               ("share_images", None if a.share_images is None else bool(a.share_images))) if v is not None}
