@@ -28,6 +28,7 @@ from affcli.run_record import RunRecord, read_meta, write_meta
 
 KEEP = 2  # checkpoint folders kept per run (the newest ones)
 LATEST = "latest"
+CANDIDATE_PREFIX = "cand-"  # cand-STEP: a candidate for `best` (save(candidate=True))
 BEST = "best"  # the checkpoint with the lowest validation error (train.fit); what a run folder means
 ENSEMBLE_FILE = "ensemble.json"  # what makes a folder an ensemble of runs (affcli/ensemble.py)
 
@@ -49,13 +50,15 @@ class Checkpoint:
 
 
 def save(run_dir: Path, record: RunRecord, model: torch.nn.Module, optimizer: torch.optim.Optimizer | None,
-         best: bool = False) -> Path:
+         best: bool = False, candidate: bool = False) -> Path:
     """Write checkpoint folder ckpt-STEP atomically into run_dir; returns its path. best: write the
-    run's `best` folder instead (weights only: it is for use, a run resumes from its newest ckpt)."""
+    run's `best` folder instead (weights only: it is for use, a run resumes from its newest ckpt).
+    candidate: a folder cand-STEP (weights only), one of those the run's best is chosen from after
+    training (TrainConfig.select = "executed", affcli/selection.py); `latest` does not move."""
     from safetensors.torch import save_file
 
     run_dir.mkdir(parents=True, exist_ok=True)
-    name = BEST if best else f"ckpt-{record.step:08d}"
+    name = BEST if best else f"{CANDIDATE_PREFIX}{record.step:08d}" if candidate else f"ckpt-{record.step:08d}"
     tmp = run_dir / f".{name}.tmp-{os.getpid()}"
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir()
@@ -71,21 +74,46 @@ def save(run_dir: Path, record: RunRecord, model: torch.nn.Module, optimizer: to
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     final = run_dir / name
-    if best and final.exists():  # set the old best aside first, so that a kill leaves one complete
-        aside = run_dir / f".{BEST}.old-{os.getpid()}"
-        shutil.rmtree(aside, ignore_errors=True)
-        os.rename(final, aside)
-        os.rename(tmp, final)
-        shutil.rmtree(aside, ignore_errors=True)
-        return final
+    if best:
+        return _put_best(run_dir, tmp)
     if final.exists():  # a resumed run reached the same step again: replace it as a whole
         shutil.rmtree(final)
     os.rename(tmp, final)
+    if candidate:
+        return final
     _write_text(run_dir / LATEST, name + "\n")
     for old in sorted(run_dir.glob("ckpt-*"))[:-KEEP]:
         if old.name != name:
             shutil.rmtree(old, ignore_errors=True)
     return final
+
+
+def _put_best(run_dir: Path, tmp: Path) -> Path:
+    """Move a complete folder `tmp` into place as the run's `best`. The old best is set aside first,
+    so that a kill at any point leaves one complete `best` (or the old one beside it)."""
+    final = run_dir / BEST
+    if final.exists():
+        aside = run_dir / f".{BEST}.old-{os.getpid()}"
+        shutil.rmtree(aside, ignore_errors=True)
+        os.rename(final, aside)
+        os.rename(tmp, final)
+        shutil.rmtree(aside, ignore_errors=True)
+    else:
+        os.rename(tmp, final)
+    return final
+
+
+def promote(run_dir: Path, source: Path) -> Path:
+    """Make a copy of checkpoint folder `source` (a candidate) the run's `best`, atomically."""
+    tmp = run_dir / f".{BEST}.tmp-{os.getpid()}"
+    shutil.rmtree(tmp, ignore_errors=True)
+    try:
+        shutil.copytree(source, tmp)
+        _fsync_dir(tmp)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return _put_best(run_dir, tmp)
 
 
 def resolve(path: Path, newest: bool = False) -> Path:

@@ -30,14 +30,14 @@ from affcli.data.normalize import Normalizer
 from affcli.data.sampler import Sampler
 from affcli.data.sources import DataSource, source_tuples
 from affcli.data.tuples import Rollouts, load_rollouts, select_objects
-from affcli.errors import InputError
+from affcli.errors import ConfigError, InputError
 from affcli.evaluation.calibration import fit_maps
 from affcli.evaluation.evaluator import Evaluator, ambiguity_thresholds, feasibility_thresholds, tuple_latents
 from affcli.evaluation.loading import pick_device, run_evaluator
 from affcli.io import output_dir
 from affcli.lock import writer_lock
 from affcli.model.baseline import BaselineConfig
-from affcli.model.config import Channels, ModelConfig, TrainConfig, lr_at
+from affcli.model.config import EXECUTED_SELECTION, Channels, ModelConfig, TrainConfig, lr_at
 from affcli.model.kinds import BLENDED, CONCAT, KNN, build_model, check_kind
 from affcli.run_record import RunRecord
 
@@ -145,7 +145,10 @@ def new_record(dataset: Path, mcfg: ModelConfig, tcfg: TrainConfig, kind: str = 
     ro = load_rollouts(dataset)
     channels = Channels.from_manifest(ro.manifest)
     mcfg = mcfg.for_scenario(ro.manifest["scenario"], blended=kind == BLENDED).validate(channels)  # a copy
-    tcfg.validate()
+    tcfg = tcfg.for_scenario(ro.manifest["scenario"], blended=kind == BLENDED).validate()  # a copy
+    if tcfg.select == "executed" and ro.manifest["scenario"] not in EXECUTED_SELECTION:
+        raise ConfigError(f"train.select = \"executed\" executes the validation rows' imitation query, which only "
+                          f"{', '.join(EXECUTED_SELECTION)} has; {ro.manifest['scenario']} selects by the validation error")
     train_mask = ro.train_mask()
     chosen = None
     if objects:
@@ -261,6 +264,8 @@ def fit(s: Session, run_dir: Path, progress: bool = True) -> Path | None:
                     if score < best:
                         save_session(s, run_dir, val_score=score)
                         best = score
+                    if tcfg.select == "executed" and s.step >= CANDIDATES_FROM * tcfg.steps:
+                        save_session(s, run_dir, val_score=score, candidate=True)
                 s.model.train()
                 metrics.write(json.dumps(rec) + "\n")
                 metrics.flush()
@@ -316,9 +321,9 @@ def index_only(s: Session, run_dir: Path) -> Path:
     return save_session(s, run_dir)
 
 
-def save_session(s: Session, run_dir: Path, val_score: float | None = None) -> Path | None:
-    """A checkpoint of the session; with val_score, the run's `best` one (no optimizer state, rank 0
-    alone). A data-parallel run's periodic checkpoint is written by rank 0 with every rank's
+def save_session(s: Session, run_dir: Path, val_score: float | None = None, candidate: bool = False) -> Path | None:
+    """A checkpoint of the session; with val_score, the run's `best` one, or with candidate a
+    candidate for it (no optimizer state, rank 0 alone). A data-parallel run's periodic checkpoint is written by rank 0 with every rank's
     generator state, which each rank sends here (the other ranks return None)."""
     states = [s.rng.bit_generator.state] if val_score is not None else distributed.gather(s.world, s.rng.bit_generator.state)
     if not s.main:
@@ -333,7 +338,7 @@ def save_session(s: Session, run_dir: Path, val_score: float | None = None) -> P
                       feasibility={**rec.feasibility, **feasibility_thresholds(s.model, s.evaluator, s.device)})
     s.model.train()
     if val_score is not None:
-        return checkpoint.save(run_dir, record, s.model, None, best=True)
+        return checkpoint.save(run_dir, record, s.model, None, best=not candidate, candidate=candidate)
     return checkpoint.save(run_dir, record, s.model, s.optimizer)
 
 
@@ -392,9 +397,16 @@ def _progress(enabled: bool, start: int, total: int):
 
 
 # -- entry point ---------------------------------------------------------------------------------------
+# TrainConfig.select = "executed": the evaluations from this share of the run's steps on each keep a
+# candidate checkpoint (cand-STEP); by then move's validation error has flattened out (within 10 % of
+# its best from about step 3000 of 4000), while how its strikes land still changes from one to the next
+CANDIDATES_FROM = 0.75
+
+
 # What a run folder holds (written by fit/save_session/checkpoint.save): only these may be deleted
 # by --overwrite; a folder with anything else in it is not ours to empty.
 RUN_ENTRIES = ("metrics.jsonl", "latents", checkpoint.LATEST, "ckpt-*", ".ckpt-*.tmp-*", ".metrics.jsonl.tmp",
+               f"{checkpoint.CANDIDATE_PREFIX}*", f".{checkpoint.CANDIDATE_PREFIX}*.tmp-*", "selection.json", ".selection.json.tmp",
                f".{checkpoint.LATEST}.tmp-*", checkpoint.BEST, f".{checkpoint.BEST}.tmp-*", f".{checkpoint.BEST}.old-*",
                # the results `affcli report` caches beside a run, each keyed by the checkpoint's step (so a
                # resumed run recomputes them): report/runs.py, report/execution.py, report/scenarios/move.py

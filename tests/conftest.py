@@ -168,7 +168,7 @@ def tiny_record():
     src = DataSource("/data/insert.zarr", "abc", objects=None)
     norm = Normalizer({"object": np.ones(1, np.float32), "effect": np.zeros(3, np.float32)},
                       {"object": np.ones(1, np.float32), "effect": np.ones(3, np.float32)})
-    return RunRecord("blended-cnmp", ModelConfig().for_scenario("insert"), TrainConfig(), Channels((64, 64), 3, (("ur10", 7),), 100, "N"),
+    return RunRecord("blended-cnmp", ModelConfig().for_scenario("insert"), TrainConfig().for_scenario("insert"), Channels((64, 64), 3, (("ur10", 7),), 100, "N"),
                      norm, "insert", src, [src.with_rows("train", 1.0)],
                      {"train": src.with_rows("train"), "test": src.with_rows("test")}, ["a", "b"], ["inserted"])
 

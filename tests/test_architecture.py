@@ -32,7 +32,7 @@ LAYERS = [
     {"evaluation", "query"},
     {"analysis", "collect", "recordings", "train", "pick", "make_ensemble"},
     {"transfer", "imitation"},
-    {"execution"},
+    {"execution", "selection"},
     {"report"},
     {"cli"},
     {"__main__"},

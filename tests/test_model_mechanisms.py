@@ -362,3 +362,15 @@ def test_blend_weight_checks_blend_the_models_own_latents():
     surer = sigma.argmin(1)
     assert (w[:, cols].argmax(1) == surer).all()
     assert set(rms_errors(pred, b, s.channels, _norm(ro))) == {"effect"}
+
+
+def test_the_checkpoint_selection_default_is_the_scenarios_and_a_users_value_wins():
+    from affcli.errors import ConfigError
+    from affcli.model.config import TrainConfig
+
+    assert TrainConfig().for_scenario("move").select == "executed"  # move: by executing (affcli/selection.py)
+    assert TrainConfig().for_scenario("insert").select == "error"
+    assert TrainConfig().for_scenario("move", blended=False).select == "error"  # baselines: their recipe
+    assert TrainConfig(select="error").for_scenario("move").select == "error"
+    with pytest.raises(ConfigError, match="train.select"):
+        TrainConfig(select="lowest").validate()

@@ -38,8 +38,9 @@ def test_only_runs_imports_training_and_nothing_reads_meta_json():
         text = path.read_text()
         assert "meta.json" not in text, path
         if path.name != "runs.py":
-            assert "affcli.train" not in text, path
-    assert "from affcli.train import TrainRun, train" in (REPORT_DIR / "runs.py").read_text()
+            assert "affcli.train" not in text and "affcli.selection" not in text, path
+    runs = (REPORT_DIR / "runs.py").read_text()  # it trains (and chooses each run's best) through one call
+    assert "from affcli.selection import select_executed, train_and_select" in runs and "from affcli.train import TrainRun" in runs
 
 
 def test_every_scenario_has_a_report_module():

@@ -13,14 +13,23 @@ from test_move import quick_config
 pytestmark = pytest.mark.heavy  # a real collection and training run: not in the fast tier
 
 
-def test_best_checkpoint_is_the_lowest_validation_error_and_resume_goes_on_from_the_newest(tmp_path):
+@pytest.fixture(scope="module")
+def move_store(tmp_path_factory):
+    """Eight robot rollouts per object (32; 8 held out), read only by the tests."""
+    root = tmp_path_factory.mktemp("selection")
+    data = root / "move.zarr"
+    # one worker: every worker calibrates the strikes before its first rollout (the same data either way)
+    run_cli("collect", "move", "--config", str(quick_config(root)), "-k", "8", "--out", str(data), "-q", "-j", "1", check_rc=0)
+    return data
+
+
+def test_best_checkpoint_is_the_lowest_validation_error_and_resume_goes_on_from_the_newest(tmp_path, move_store):
     from affcli import checkpoint
     from affcli.data.tuples import load_rollouts
 
-    data, run = tmp_path / "move.zarr", tmp_path / "run"
-    # one worker: every worker calibrates the strikes before its first rollout (the same data either way)
-    run_cli("collect", "move", "--config", str(quick_config(tmp_path)), "-k", "8", "--out", str(data), "-q", "-j", "1", check_rc=0)
-    (tmp_path / "cfg.toml").write_text(TINY + "val_every = 3\n")
+    data, run = move_store, tmp_path / "run"
+    # by the error (move's own default executes its candidates: the next test)
+    (tmp_path / "cfg.toml").write_text(TINY + "val_every = 3\nselect = \"error\"\n")
     run_cli("train", str(data), "--out", str(run), "--config", str(tmp_path / "cfg.toml"), "--steps", "300", "-q", check_rc=0)
     log = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]
     assert all(set(r["rms"]) == {"train", "val", "test"} for r in log)
@@ -100,3 +109,36 @@ def _whole_validation_objects(data):
     assert rec.norm.to_json() == Normalizer.fit(ro, fit).to_json()
     carved = new_record(data, ModelConfig(), TrainConfig().validate())  # the default: every 10th rollout, all objects
     assert set(ro.object[rows(carved.sources[0])]) > {cube}
+
+
+def test_executed_selection_makes_the_candidate_that_imitates_the_validation_rows_best_best(tmp_path, move_store):
+    """move's default: the last quarter's evaluations keep candidates; after training each imitates
+    the validation rows in simulation, the one with the most successes becomes `best`, and the
+    candidates go. Physics and the query are deterministic, so `best` imitates exactly as scored."""
+    import numpy as np
+
+    from affcli import checkpoint
+    from affcli.data.sources import source_rows
+    from affcli.data.tuples import load_rollouts
+    from affcli.selection import SELECTION_FILE, candidates, executed_successes, select_executed
+
+    run = tmp_path / "run"
+    (tmp_path / "cfg.toml").write_text(TINY.replace("eval_every = 100", "eval_every = 50") + "val_every = 3\n")
+    proc = run_cli("train", str(move_store), "--out", str(run), "--config", str(tmp_path / "cfg.toml"), "--steps", "300",
+                   check_rc=0)
+    assert "choosing" in proc.stderr and "validation rows reached" in proc.stderr
+    sel = json.loads((run / SELECTION_FILE).read_text())
+    scored = sel["candidates"]
+    steps = [c["step"] for c in scored if c["checkpoint"].startswith(checkpoint.CANDIDATE_PREFIX)]
+    assert steps == [250, 300]  # from 3/4 of the run on, one per evaluation
+    best = checkpoint.load_record(run)
+    assert best.train.select == "executed" and best.step == sel["chosen_step"]
+    top = max(c["successes"] for c in scored)
+    chosen = next(c for c in scored if c["step"] == sel["chosen_step"])
+    assert chosen["successes"] == top and chosen["val_score"] == min(c["val_score"] for c in scored if c["successes"] == top)
+    assert not candidates(run) and not list(run.glob(".cand-*"))
+    ro = load_rollouts(move_store)
+    rows = source_rows(best.eval_sets["val"], ro)
+    assert chosen["of"] == len(rows) > 0 and ro.train_mask()[rows].all()  # validation rows: training rollouts, never trained on
+    assert sum(executed_successes(run / "best", move_store, rows)) == chosen["successes"]
+    assert select_executed(run) is None  # done: nothing left to choose from

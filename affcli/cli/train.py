@@ -45,7 +45,8 @@ def train(
     from affcli.model.baseline import BaselineConfig
     from affcli.model.config import load_config_file
     from affcli.model.kinds import check_kind
-    from affcli.train import TrainRun, train as run_train
+    from affcli.selection import train_and_select as run_train
+    from affcli.train import TrainRun
 
     mcfg, tcfg = load_config_file(config)
     for name, value in (("steps", steps), ("batch_size", batch_size), ("lr", lr), ("seed", seed)):

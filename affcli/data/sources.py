@@ -96,6 +96,14 @@ def source_tuples(src: DataSource, cache: dict, strict: bool = True) -> TupleSet
 
         print(f"affcli: warning: dataset {src.path} changed since the run was trained (manifest hash differs); "
               "using it as it is now", file=sys.stderr)
+    picked = source_rows(src, ro)
+    if picked.size == 0:
+        raise InputError(f"dataset {src.path} has no {src.rows or 'train'} rollouts")
+    return build_tuples(ro, picked)
+
+
+def source_rows(src: DataSource, ro: Rollouts) -> np.ndarray:
+    """(n,) the store rows of a data source, in store order."""
     rows = src.rows or "train"
     train = ro.train_mask()
     if rows in ("fit", "val"):  # the carve is computed only for the sets that use it
@@ -105,7 +113,4 @@ def source_tuples(src: DataSource, cache: dict, strict: bool = True) -> TupleSet
         mask = {"train": train, "test": ~train, "all": np.ones(ro.n, bool)}[rows]
     if rows in ("train", "fit", "val") and src.objects is not None:
         mask = mask & np.isin(ro.object, src.objects)
-    picked = np.flatnonzero(mask)
-    if picked.size == 0:
-        raise InputError(f"dataset {src.path} has no {rows} rollouts")
-    return build_tuples(ro, picked)
+    return np.flatnonzero(mask)

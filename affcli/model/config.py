@@ -175,6 +175,13 @@ class TrainConfig:
     # third of a step at batch 64; 16, with share_images, makes a step 2.3x faster but left the
     # held-out image error higher in 3 of 4 runs (docs/performance.md, "Training"): off by default
     image_targets: int = 0
+    # how the run's `best` checkpoint is chosen: "error", the lowest validation error (val_every /
+    # val_objects above); "executed" (move only): of the checkpoints of the run's last quarter (one
+    # per evaluation), the one whose actions for the validation rows, executed in simulation, reach
+    # the recorded outcome most often (affcli/selection.py; the validation error breaks ties). Either
+    # needs validation rows: without them the run's last checkpoint is what it gives. None (the
+    # default): the scenario's own, SCENARIO_TRAIN_DEFAULTS, resolved when a run starts
+    select: str | None = None
     eval_every: int = 250  # steps between held-out evaluations (progress line + metrics.jsonl)
     checkpoint_every: int = 1000  # steps between checkpoints (one is always written at the end)
     checkpoint_seconds: float = 300.0  # and one after this much wall-clock time since the last (and on Ctrl-C)
@@ -207,6 +214,8 @@ class TrainConfig:
         self.val_objects = tuple(str(v) for v in self.val_objects)
         if self.val_every < 0 or self.val_every == 1:
             raise ConfigError(f"train.val_every must be 0 (no validation) or ≥ 2, got {self.val_every}")
+        if self.select not in (None, *SELECTIONS):
+            raise ConfigError(f"train.select must be one of {', '.join(SELECTIONS)}, got {self.select!r}")
         if not 0 < self.keep_prob <= 1:
             raise ConfigError(f"train.keep_prob must be in (0, 1], got {self.keep_prob}")
         if self.device not in ("auto", "cpu", "cuda"):
@@ -214,7 +223,22 @@ class TrainConfig:
         return self
 
 
+    def for_scenario(self, scenario: str, blended: bool = True) -> TrainConfig:
+        """A copy with every setting left at None resolved, as ModelConfig.for_scenario does."""
+        own = {**BASE_TRAIN_DEFAULTS, **(SCENARIO_TRAIN_DEFAULTS.get(scenario, {}) if blended else {})}
+        return replace(self, **{f.name: own[f.name] for f in fields(self) if getattr(self, f.name) is None})
+
+
 LR_DECAYS = ("constant", "cosine")
+SELECTIONS = ("error", "executed")
+EXECUTED_SELECTION = ("move",)  # the scenarios whose validation rows have an executed query (affcli/imitation)
+# move: a strike lands within 3 cm of a 30 cm roll only if its stroke's speed is right to 2-3 %,
+# and how often it does swung from 56 % to 84 % between two checkpoints 750 steps apart of one run
+# while the validation error barely moved; the executed validation rows ranked the checkpoints of
+# two runs as the test demos did (docs/model.md, "Choosing the checkpoint by executing it").
+# Baselines keep the error (their published recipe), as with SCENARIO_MODEL_DEFAULTS
+BASE_TRAIN_DEFAULTS: dict[str, str] = {"select": "error"}
+SCENARIO_TRAIN_DEFAULTS: dict[str, dict[str, str]] = {"move": {"select": "executed"}}
 
 
 def lr_at(cfg: TrainConfig, step: int) -> float:
@@ -239,8 +263,8 @@ def from_dict(cls, obj: dict, where: str):
     if unknown:
         raise ConfigError(f"{where}: unknown keys {unknown} (known: {sorted(names)})")
     defaults = {f.name: f.default for f in fields(cls)}
-    if cls is ModelConfig:  # a setting whose default the scenario sets (None) has its general default's type
-        defaults.update(BASE_MODEL_DEFAULTS)
+    # a setting whose default the scenario sets (None) has its general default's type
+    defaults.update({ModelConfig: BASE_MODEL_DEFAULTS, TrainConfig: BASE_TRAIN_DEFAULTS}.get(cls, {}))
     for key, value in obj.items():
         _check_type(where, key, value, defaults[key])
     try:

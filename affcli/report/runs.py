@@ -20,7 +20,8 @@ from affcli.model.baseline import BaselineConfig
 from affcli.model.config import load_config_file
 from affcli.model.kinds import BLENDED, KNN
 from affcli.report.plan import ReportPlan
-from affcli.train import TrainRun, train
+from affcli.selection import select_executed, train_and_select
+from affcli.train import TrainRun
 
 
 def say(text: str) -> None:
@@ -75,9 +76,11 @@ def ensure_run(plan: ReportPlan, name: str, kind: str = BLENDED, seed: int = 0,
     out = plan.runs / name
     done = finished(out, tcfg.steps)  # a run of fewer steps (an earlier, shorter report) resumes to them
     if done is not None:
-        return done
+        if select_executed(out) is not None:  # stopped after training, before it chose its best
+            say(f"chose {out}/best by executing its candidates")
+        return checkpoint.resolve(out)
     say(f"training {out}")
-    train(TrainRun(plan.dataset, out, mcfg, tcfg, resume=True, kind=kind,
+    train_and_select(TrainRun(plan.dataset, out, mcfg, tcfg, resume=True, kind=kind,
                    baseline=baseline or BaselineConfig(), objects=objects, threads=plan.threads or None), progress=False,
           steps_override=tcfg.steps)
     return checkpoint.resolve(out)  # its best checkpoint, when it has one
