@@ -16,6 +16,7 @@ scores are written to selection.json and the candidates are deleted. Killed befo
 from __future__ import annotations
 
 import json
+import math
 import shutil
 import sys
 from pathlib import Path
@@ -81,8 +82,9 @@ def select_executed(run_dir: Path, progress=None) -> dict | None:
                        "of": len(ok)})
         if progress is not None:
             progress(k + 1, len(pool))
-    # the most successes; of those the lowest validation error, then the later step
-    win = max(range(len(pool)), key=lambda i: (scored[i]["successes"], -scored[i]["val_score"], scored[i]["step"]))
+    # the most successes; of those the lowest validation error (a checkpoint without one: last), then the later step
+    err = [math.inf if c["val_score"] is None else c["val_score"] for c in scored]
+    win = max(range(len(pool)), key=lambda i: (scored[i]["successes"], -err[i], scored[i]["step"]))
     if pool[win].name != checkpoint.BEST:
         checkpoint.promote(run_dir, pool[win])
     out = {"select": "executed", "query": "object image + final displacement -> xarm7, executed (imitate's)",

@@ -1,8 +1,9 @@
 """Checkpoint selection on a small real run: validation rows carved from the training objects, the
-`best` checkpoint (lowest validation error) that a run folder resolves to, and resuming from the
-newest checkpoint, not the best."""
+`best` checkpoint (lowest validation error, or on move the candidate that imitates the validation
+rows best, executed) that a run folder resolves to, and resuming from the newest checkpoint, not the best."""
 
 import json
+import shutil
 
 import pytest
 
@@ -142,3 +143,11 @@ def test_executed_selection_makes_the_candidate_that_imitates_the_validation_row
     assert chosen["of"] == len(rows) > 0 and ro.train_mask()[rows].all()  # validation rows: training rollouts, never trained on
     assert sum(executed_successes(run / "best", move_store, rows)) == chosen["successes"]
     assert select_executed(run) is None  # done: nothing left to choose from
+    # stopped after training, before choosing (a candidate left): --resume chooses, and trains nothing
+    shutil.copytree(run / "best", run / f"cand-{best.step:08d}")
+    (run / SELECTION_FILE).unlink()
+    proc = run_cli("train", str(move_store), "--out", str(run), "--resume", check_rc=0)
+    assert "already at step 300" in proc.stderr and "validation rows reached" in proc.stderr
+    again = json.loads((run / SELECTION_FILE).read_text())
+    assert not candidates(run) and [c["step"] for c in again["candidates"]] == [best.step]
+    assert again["candidates"][0]["successes"] == chosen["successes"]
