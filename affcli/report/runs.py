@@ -107,8 +107,10 @@ def ensure_runs(plan: ReportPlan, jobs: list[RunJob]) -> list[Path]:
     # a Ray worker's folder is not this one: every path it gets is absolute
     remote_plan = replace(plan, dataset=plan.dataset.resolve(), runs=plan.runs.resolve(), out=plan.out.resolve(),
                           config=plan.config.resolve() if plan.config else None, threads=plan.threads or 1)
-    found = {job.name: finished(plan.runs / job.name, _steps(plan, job.steps)) for job in jobs}  # None: to train (or resume)
-    todo = [job for job in jobs if found[job.name] is None]
+    # a finished run stays here: ensure_run finds it (and one stopped before it chose its best chooses now)
+    found = {job.name: _ensure_job(plan, job) for job in jobs
+             if finished(plan.runs / job.name, _steps(plan, job.steps)) is not None}
+    todo = [job for job in jobs if job.name not in found]
     for job in todo:
         say(f"training {plan.runs / job.name} (a Ray task)")
     with connect(plan.address) as ray:
