@@ -35,30 +35,35 @@ def candidates(run_dir: Path) -> list[Path]:
     return sorted(p.parent for p in Path(run_dir).glob(f"{checkpoint.CANDIDATE_PREFIX}*/meta.json"))
 
 
-def executed_successes(ckpt: Path, store: Path, rows: np.ndarray) -> list[bool]:
-    """For each store row (a robot rollout of `move`), whether the checkpoint's action, generated
-    from the row's object image and final displacement and executed from its start state, brings
-    the object within imitate's threshold of the recorded final position (a refused action fails)."""
-    from affcli.imitation import demo_given, generate, load_demos, load_predictor
+def validation_demos(store: Path, rows: np.ndarray) -> tuple[list, dict]:
+    """The store rows (robot rollouts of `move`) as imitation demos, and the store's scenario config."""
+    from affcli.imitation import load_demos
+
+    demos, cfg = load_demos(store)
+    return [demos[int(r)] for r in rows], cfg
+
+
+def executed_successes(ckpt: Path, demos: list, cfg: dict) -> list[bool]:
+    """For each demo (validation_demos), whether the checkpoint's action, generated from its object
+    image and final displacement and executed from its start state, brings the object within
+    imitate's threshold of the recorded final position (a refused action fails)."""
+    from affcli.imitation import demo_given, generate, load_predictor
     from affcli.imitation.config import ImitateConfig
     from affcli.imitation.execute import execute_all
     from affcli.imitation.generate import joint_limits
 
     ic = ImitateConfig()  # imitate's defaults: the final displacement only, 3 cm, the model's duration
-    demos, cfg = load_demos(store)
-    chosen = [demos[int(r)] for r in rows]
     predictor = load_predictor(ckpt)
-    gens = generate(predictor, [demo_given(d, ic.effect_points) for d in chosen], cfg, limits=joint_limits(),
+    gens = generate(predictor, [demo_given(d, ic.effect_points) for d in demos], cfg, limits=joint_limits(),
                     duration=ic.duration)
-    results, _ = execute_all(chosen, gens, execute=True, force=ic.force, threshold=ic.threshold)
+    results, _ = execute_all(demos, gens, execute=True, force=ic.force, threshold=ic.threshold)
     return [bool(r.success) for r in results]
 
 
-def select_executed(run_dir: Path, progress=None) -> dict | None:
+def select_executed(run_dir: Path) -> dict | None:
     """Score every candidate of the run (and its current `best`) on its validation rows, make the
     winner `best`, write selection.json and delete the candidates; returns what selection.json holds
-    (None when the run has no candidates: it selects by error, or has selected already).
-    `progress(done, total)` after each checkpoint."""
+    (None when the run has no candidates: it selects by error, or has selected already)."""
     from affcli.data.sources import source_rows
     from affcli.data.tuples import load_rollouts
 
@@ -66,27 +71,25 @@ def select_executed(run_dir: Path, progress=None) -> dict | None:
     cands = candidates(run_dir)
     if not cands:
         return None
-    record = checkpoint.load_record(cands[-1])
-    val = record.eval_sets["val"]
-    rows = source_rows(val, load_rollouts(val.path))
-    pool = list(cands)
+    pool = {p: checkpoint.load_record(p) for p in cands}
     best = run_dir / checkpoint.BEST
-    steps = {checkpoint.load_record(p).step for p in cands}
-    if (best / "meta.json").is_file() and checkpoint.load_record(best).step not in steps:
-        pool.append(best)  # the lowest-error checkpoint, from before the candidates began
+    if (best / "meta.json").is_file():
+        rec = checkpoint.load_record(best)
+        if rec.step not in {r.step for r in pool.values()}:
+            pool[best] = rec  # the lowest-error checkpoint, from before the candidates began
+    val = pool[cands[-1]].eval_sets["val"]
+    demos, cfg = validation_demos(Path(val.path), source_rows(val, load_rollouts(val.path)))
     scored = []
-    for k, path in enumerate(pool):
-        rec = checkpoint.load_record(path)
-        ok = executed_successes(path, Path(val.path), rows)
+    for path, rec in pool.items():
+        ok = executed_successes(path, demos, cfg)
         scored.append({"checkpoint": path.name, "step": rec.step, "val_score": rec.val_score, "successes": int(sum(ok)),
                        "of": len(ok)})
-        if progress is not None:
-            progress(k + 1, len(pool))
     # the most successes; of those the lowest validation error (a checkpoint without one: last), then the later step
     err = [math.inf if c["val_score"] is None else c["val_score"] for c in scored]
-    win = max(range(len(pool)), key=lambda i: (scored[i]["successes"], -err[i], scored[i]["step"]))
-    if pool[win].name != checkpoint.BEST:
-        checkpoint.promote(run_dir, pool[win])
+    win = max(range(len(scored)), key=lambda i: (scored[i]["successes"], -err[i], scored[i]["step"]))
+    chosen = list(pool)[win]
+    if chosen.name != checkpoint.BEST:
+        checkpoint.promote(run_dir, chosen)
     out = {"select": "executed", "query": "object image + final displacement -> xarm7, executed (imitate's)",
            "rows": "validation", "chosen_step": scored[win]["step"], "candidates": scored}
     atomic_write_text(run_dir / SELECTION_FILE, json.dumps(out, indent=1) + "\n")

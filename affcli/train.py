@@ -261,11 +261,11 @@ def fit(s: Session, run_dir: Path, progress: bool = True) -> Path | None:
                        "rms": rms, "elapsed_s": round(time.perf_counter() - t0, 2), "threads": s.threads}
                 if "val" in s.evaluator.names:  # checkpoint selection on the validation rows
                     rec["val_score"] = score = s.evaluator.selection_score(s.model, s.device)
-                    if score < best:
-                        save_session(s, run_dir, val_score=score)
-                        best = score
-                    if tcfg.select == "executed" and s.step >= CANDIDATES_FROM * tcfg.steps:
-                        save_session(s, run_dir, val_score=score, candidate=True)
+                    is_best = score < best
+                    candidate = tcfg.select == "executed" and s.step >= CANDIDATES_FROM * tcfg.steps
+                    if is_best or candidate:  # one record (its thresholds and maps) for both folders
+                        save_session(s, run_dir, val_score=score, best=is_best, candidate=candidate)
+                    best = min(best, score)
                 s.model.train()
                 metrics.write(json.dumps(rec) + "\n")
                 metrics.flush()
@@ -321,10 +321,12 @@ def index_only(s: Session, run_dir: Path) -> Path:
     return save_session(s, run_dir)
 
 
-def save_session(s: Session, run_dir: Path, val_score: float | None = None, candidate: bool = False) -> Path | None:
-    """A checkpoint of the session; with val_score, the run's `best` one, or with candidate a
-    candidate for it (no optimizer state, rank 0 alone). A data-parallel run's periodic checkpoint is written by rank 0 with every rank's
-    generator state, which each rank sends here (the other ranks return None)."""
+def save_session(s: Session, run_dir: Path, val_score: float | None = None, best: bool = False,
+                 candidate: bool = False) -> Path | None:
+    """A checkpoint of the session. Without val_score the periodic one: written by rank 0 with every
+    rank's generator state, which each rank sends here (the other ranks return None). With val_score
+    (rank 0 alone, no optimizer state): the run's `best` (best), a candidate for it (candidate), or
+    both from the same record; returns the last folder written."""
     states = [s.rng.bit_generator.state] if val_score is not None else distributed.gather(s.world, s.rng.bit_generator.state)
     if not s.main:
         return None
@@ -337,9 +339,12 @@ def save_session(s: Session, run_dir: Path, val_score: float | None = None, cand
                       calibration={**rec.calibration, **{c: m.to_json() for c, m in fit_maps(s.model, s.evaluator, s.device).items()}},
                       feasibility={**rec.feasibility, **feasibility_thresholds(s.model, s.evaluator, s.device)})
     s.model.train()
-    if val_score is not None:
-        return checkpoint.save(run_dir, record, s.model, None, best=not candidate, candidate=candidate)
-    return checkpoint.save(run_dir, record, s.model, s.optimizer)
+    if val_score is None:
+        return checkpoint.save(run_dir, record, s.model, s.optimizer)
+    path = checkpoint.save(run_dir, record, s.model, None, best=True) if best else None
+    if candidate:
+        path = checkpoint.save(run_dir, record, s.model, None, candidate=True)
+    return path
 
 
 def _best_score(run_dir: Path) -> float:

@@ -121,7 +121,7 @@ def test_executed_selection_makes_the_candidate_that_imitates_the_validation_row
     from affcli import checkpoint
     from affcli.data.sources import source_rows
     from affcli.data.tuples import load_rollouts
-    from affcli.selection import SELECTION_FILE, candidates, executed_successes, select_executed
+    from affcli.selection import SELECTION_FILE, candidates, executed_successes, select_executed, validation_demos
 
     run = tmp_path / "run"
     (tmp_path / "cfg.toml").write_text(TINY.replace("eval_every = 100", "eval_every = 50") + "val_every = 3\n")
@@ -141,7 +141,7 @@ def test_executed_selection_makes_the_candidate_that_imitates_the_validation_row
     ro = load_rollouts(move_store)
     rows = source_rows(best.eval_sets["val"], ro)
     assert chosen["of"] == len(rows) > 0 and ro.train_mask()[rows].all()  # validation rows: training rollouts, never trained on
-    assert sum(executed_successes(run / "best", move_store, rows)) == chosen["successes"]
+    assert sum(executed_successes(run / "best", *validation_demos(move_store, rows))) == chosen["successes"]
     assert select_executed(run) is None  # done: nothing left to choose from
     # stopped after training, before choosing (a candidate left): --resume chooses, and trains nothing
     shutil.copytree(run / "best", run / f"cand-{best.step:08d}")
