@@ -4,8 +4,9 @@ A run folder (`checkpoints/NAME/`) holds `metrics.jsonl`, `latents/` and checkpo
 `ckpt-00004000/`, each with:
   meta.json           the run record (affcli/run_record.py: model kind and config, train config,
                       channels, normalisation, data sources, step, ambiguity thresholds, RNG state)
-  model.safetensors   weights
+  model.safetensors   weights (with `[train] ema`, their moving average: the model to use)
   optim.safetensors   Adam state tensors (their structure is in meta.json)
+  training.safetensors  with `[train] ema`: the weights training continues from
 A checkpoint folder is written under a temporary name and renamed into place, then the run's
 `latest` file is replaced (os.replace is atomic): a kill at any moment leaves the previous checkpoint
 intact and `latest` pointing to a complete one. A run with validation rows also has `best/` (same
@@ -39,6 +40,9 @@ class Checkpoint:
     record: RunRecord
     weights: dict[str, torch.Tensor]
     optim: dict | None  # torch optimizer state_dict, or None when not stored
+    # with [train] ema: the weights being trained (`weights` is their average); None otherwise or
+    # when not read (with_optim=False)
+    training: dict[str, torch.Tensor] | None = None
 
     @property
     def run_dir(self) -> Path:
@@ -50,11 +54,12 @@ class Checkpoint:
 
 
 def save(run_dir: Path, record: RunRecord, model: torch.nn.Module, optimizer: torch.optim.Optimizer | None,
-         best: bool = False, candidate: bool = False) -> Path:
+         best: bool = False, candidate: bool = False, training: dict[str, torch.Tensor] | None = None) -> Path:
     """Write checkpoint folder ckpt-STEP atomically into run_dir; returns its path. best: write the
     run's `best` folder instead (weights only: it is for use, a run resumes from its newest ckpt).
     candidate: a folder cand-STEP (weights only), one of those the run's best is chosen from after
-    training (TrainConfig.select = "executed", affcli/selection.py); `latest` does not move."""
+    training (TrainConfig.select = "executed", affcli/selection.py); `latest` does not move.
+    training: the weights being trained when `model` holds their average ([train] ema), for resuming."""
     from safetensors.torch import save_file
 
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -64,6 +69,8 @@ def save(run_dir: Path, record: RunRecord, model: torch.nn.Module, optimizer: to
     tmp.mkdir()
     try:
         save_file({k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}, str(tmp / "model.safetensors"))
+        if training is not None:
+            save_file({k: v.detach().cpu().contiguous() for k, v in training.items()}, str(tmp / "training.safetensors"))
         structure = None
         if optimizer is not None:
             tensors, structure = _flatten_optim(optimizer.state_dict())
@@ -168,12 +175,14 @@ def load(path: Path, with_optim: bool = False, newest: bool = False) -> Checkpoi
     record, structure = read_meta(folder)
     try:
         weights = load_file(str(folder / "model.safetensors"))
-        optim = None
+        optim = training = None
         if with_optim and structure is not None:
             optim = _unflatten_optim(load_file(str(folder / "optim.safetensors")), structure)
+            if record.train.ema:
+                training = load_file(str(folder / "training.safetensors"))
     except (OSError, SafetensorError, KeyError, ValueError) as err:
         raise InputError(f"checkpoint {folder}: weights are unreadable or corrupt ({err})") from None
-    return Checkpoint(folder, record, weights, optim)
+    return Checkpoint(folder, record, weights, optim, training)
 
 
 def load_record(path: Path) -> RunRecord:

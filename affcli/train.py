@@ -18,7 +18,7 @@ import signal
 import sys
 import threading
 import time
-from contextlib import ExitStack
+from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -74,6 +74,10 @@ class Session:
     step: int = 0
     threads: int = 0  # torch CPU threads the run uses (affcli/threads.py)
     world: distributed.World | None = None  # the ranks of a data-parallel run; None: one process
+    # with [train] ema: the moving average of model.parameters() (same order), which evaluations and
+    # checkpoints use (averaged_weights); None: off
+    average: list[torch.Tensor] | None = None
+    averaged: bool = False  # the model holds the average now (inside averaged_weights)
 
     @property
     def main(self) -> bool:
@@ -119,7 +123,35 @@ def build_session(record: RunRecord, ckpt: checkpoint.Checkpoint | None = None,
         optimizer.load_state_dict(ckpt.optim)
         rng.bit_generator.state = states[rank]
         step = ckpt.step
-    return Session(record, model, optimizer, sampler, evaluator, rng, device, step, n_threads, world)
+    average = None
+    if tcfg.ema and optimizer is not None:
+        # the average starts from the weights loaded (a checkpoint's model.safetensors is the
+        # average; its training.safetensors the weights trained), else from the initialisation
+        average = [p.detach().clone() for p in model.parameters()]
+        if ckpt is not None and ckpt.training is not None:
+            model.load_state_dict({k: v.to(device) for k, v in ckpt.training.items()})
+    return Session(record, model, optimizer, sampler, evaluator, rng, device, step, n_threads, world, average)
+
+
+@contextmanager
+def averaged_weights(s: Session):
+    """Inside: the model holds the weights' moving average ([train] ema), and this yields the
+    trained weights (a state dict, for the checkpoint to keep); they are put back on leaving.
+    Without an average, or when already inside, the model is left as it is and this yields None."""
+    if s.average is None or s.averaged:
+        yield None
+        return
+    params = list(s.model.parameters())
+    trained = {k: v.detach().clone() for k, v in s.model.state_dict().items()}
+    with torch.no_grad():
+        for p, a in zip(params, s.average):
+            p.copy_(a)
+    s.averaged = True
+    try:
+        yield trained
+    finally:
+        s.model.load_state_dict(trained)
+        s.averaged = False
 
 
 def new_channels(record: RunRecord, source: RunRecord) -> list[str]:
@@ -228,6 +260,10 @@ def train_step(s: Session) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
                                               [loss, *per.values()])  # (1 + n_channels,)
         loss, per = terms[0], dict(zip(per, terms[1:]))
     s.optimizer.step()
+    if s.average is not None:  # avg <- ema * avg + (1 - ema) * weights
+        with torch.no_grad():
+            for a, p in zip(s.average, s.model.parameters()):
+                a.lerp_(p, 1 - tcfg.ema)
     s.step += 1
     return loss, per
 
@@ -255,21 +291,10 @@ def fit(s: Session, run_dir: Path, progress: bool = True) -> Path | None:
                 s.threads = governor.update()  # another process may have taken (or left) cores
             done = s.step == tcfg.steps
             if s.main and (s.step % tcfg.eval_every == 0 or done):
-                s.model.eval()
-                rms = s.evaluator.errors(s.model, s.device)
-                rec = {"step": s.step, "loss": loss.item(), "nll": {k: float(v) for k, v in per.items()},
-                       "rms": rms, "elapsed_s": round(time.perf_counter() - t0, 2), "threads": s.threads}
-                if "val" in s.evaluator.names:  # checkpoint selection on the validation rows
-                    rec["val_score"] = score = s.evaluator.selection_score(s.model, s.device)
-                    is_best = score < best
-                    candidate = tcfg.select == "executed" and s.step >= CANDIDATES_FROM * tcfg.steps
-                    if is_best or candidate:  # one record (its thresholds and maps) for both folders
-                        save_session(s, run_dir, val_score=score, best=is_best, candidate=candidate)
-                    best = min(best, score)
-                s.model.train()
+                rec, best = _evaluate(s, run_dir, loss, per, time.perf_counter() - t0, best)
                 metrics.write(json.dumps(rec) + "\n")
                 metrics.flush()
-                bar.update(task, info=_summary(rms))
+                bar.update(task, info=_summary(rec["rms"]))
             if s.main and tcfg.latents_every and s.model.has_latent and (s.step % tcfg.latents_every == 0 or done):
                 _save_latents(s, run_dir)
             # a checkpoint every checkpoint_every steps, at the end, after checkpoint_seconds of wall
@@ -290,6 +315,26 @@ def fit(s: Session, run_dir: Path, progress: bool = True) -> Path | None:
         return None
     metrics.close()
     return last if last is not None else checkpoint.resolve(run_dir, newest=True)
+
+
+def _evaluate(s: Session, run_dir: Path, loss: torch.Tensor, per: dict, elapsed: float, best: float) -> tuple[dict, float]:
+    """One held-out evaluation, of the weights' average with [train] ema: its metrics record, and
+    the `best` or candidate checkpoint it earns; returns the record and the best validation score."""
+    tcfg = s.record.train
+    with averaged_weights(s):
+        s.model.eval()
+        rms = s.evaluator.errors(s.model, s.device)
+        rec = {"step": s.step, "loss": loss.item(), "nll": {k: float(v) for k, v in per.items()},
+               "rms": rms, "elapsed_s": round(elapsed, 2), "threads": s.threads}
+        if "val" in s.evaluator.names:  # checkpoint selection on the validation rows
+            rec["val_score"] = score = s.evaluator.selection_score(s.model, s.device)
+            is_best = score < best
+            candidate = tcfg.select == "executed" and s.step >= CANDIDATES_FROM * tcfg.steps
+            if is_best or candidate:  # one record (its thresholds and maps) for both folders
+                save_session(s, run_dir, val_score=score, best=is_best, candidate=candidate)
+            best = min(best, score)
+        s.model.train()
+    return rec, best
 
 
 class _DeferredInterrupt:
@@ -326,25 +371,27 @@ def save_session(s: Session, run_dir: Path, val_score: float | None = None, best
     """A checkpoint of the session. Without val_score the periodic one: written by rank 0 with every
     rank's generator state, which each rank sends here (the other ranks return None). With val_score
     (rank 0 alone, no optimizer state): the run's `best` (best), a candidate for it (candidate), or
-    both from the same record; returns the last folder written."""
+    both from the same record; returns the last folder written. With [train] ema every folder's
+    weights are the average, and the periodic one keeps the weights being trained beside them."""
     states = [s.rng.bit_generator.state] if val_score is not None else distributed.gather(s.world, s.rng.bit_generator.state)
     if not s.main:
         return None
-    s.model.eval()
-    # a channel the training set cannot calibrate (a transfer --new-agent run's parent agents, absent
-    # from its demo) keeps the value its record came with (the parent's)
-    rec = s.record
-    record = rec.copy(step=s.step, rng=states[0], rank_rngs=states[1:] or None, val_score=val_score,
-                      ambiguity={**rec.ambiguity, **ambiguity_thresholds(s.model, s.evaluator, s.device)},
-                      calibration={**rec.calibration, **{c: m.to_json() for c, m in fit_maps(s.model, s.evaluator, s.device).items()}},
-                      feasibility={**rec.feasibility, **feasibility_thresholds(s.model, s.evaluator, s.device)})
-    s.model.train()
-    if val_score is None:
-        return checkpoint.save(run_dir, record, s.model, s.optimizer)
-    path = checkpoint.save(run_dir, record, s.model, None, best=True) if best else None
-    if candidate:
-        path = checkpoint.save(run_dir, record, s.model, None, candidate=True)
-    return path
+    with averaged_weights(s) as trained:  # trained: None inside an evaluation (which saves no optimizer)
+        s.model.eval()
+        # a channel the training set cannot calibrate (a transfer --new-agent run's parent agents, absent
+        # from its demo) keeps the value its record came with (the parent's)
+        rec = s.record
+        record = rec.copy(step=s.step, rng=states[0], rank_rngs=states[1:] or None, val_score=val_score,
+                          ambiguity={**rec.ambiguity, **ambiguity_thresholds(s.model, s.evaluator, s.device)},
+                          calibration={**rec.calibration, **{c: m.to_json() for c, m in fit_maps(s.model, s.evaluator, s.device).items()}},
+                          feasibility={**rec.feasibility, **feasibility_thresholds(s.model, s.evaluator, s.device)})
+        s.model.train()
+        if val_score is None:
+            return checkpoint.save(run_dir, record, s.model, s.optimizer, training=trained)
+        path = checkpoint.save(run_dir, record, s.model, None, best=True) if best else None
+        if candidate:
+            path = checkpoint.save(run_dir, record, s.model, None, candidate=True)
+        return path
 
 
 def _best_score(run_dir: Path) -> float:
@@ -358,9 +405,10 @@ def _best_score(run_dir: Path) -> float:
 
 def _save_latents(s: Session, run_dir: Path) -> None:
     """latents/step-N.npz: L^F of every training tuple (all channels given) and the tuple keys."""
-    s.model.eval()
-    latent = tuple_latents(s.model, s.evaluator, s.device)
-    s.model.train()
+    with averaged_weights(s):
+        s.model.eval()
+        latent = tuple_latents(s.model, s.evaluator, s.device)
+        s.model.train()
     ts = s.evaluator.tuples("train")  # the tuples tuple_latents encodes
     folder = run_dir / "latents"
     folder.mkdir(exist_ok=True)

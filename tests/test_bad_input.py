@@ -528,6 +528,7 @@ case("train_config_lr_too_big", ["train", STORE, *TOUT, *tcfg(TINY_STEPS2 + "lr 
 case("train_config_lr_nan", ["train", STORE, *TOUT, *tcfg(TINY_STEPS2 + "lr = nan\n")], "run")
 case("train_config_keep_prob_zero", ["train", STORE, *TOUT, *tcfg(TINY_STEPS2 + "keep_prob = 0.0\n")], "run")
 case("train_config_speed_targets_above_one", ["train", STORE, *TOUT, *tcfg(TINY_STEPS2 + "speed_targets = 1.5\n")], "run")
+case("train_config_ema_one", ["train", STORE, *TOUT, *tcfg(TINY_STEPS2 + "ema = 1.0\n")], "run")
 case("train_config_device_tpu", ["train", STORE, *TOUT, *tcfg(TINY_STEPS2 + 'device = "tpu"\n')], "run")
 case("train_config_image_target_unknown", ["train", STORE, *TOUT, *tcfg(TINY_STEPS2 + 'image_target = "pose"\n')], "run")
 case("train_config_velocity_loss_text", ["train", STORE, *TOUT, *tcfg(TINY_STEPS2.replace("[model]\n", '[model]\nvelocity_loss = "on"\n'))], "run")

@@ -102,6 +102,33 @@ def test_resume_is_bit_for_bit(small_insert, tiny_config, tmp_path):
     assert proc.returncode == 2 and "--resume" in proc.stderr
 
 
+def test_weight_average_leaves_training_alone_and_resumes_bit_for_bit(small_insert, tiny_config, tmp_path):
+    """[train] ema: the checkpoint's model is the weights' moving average, while the weights being
+    trained (training.safetensors) are those of the same run without it, through a resume too."""
+    from safetensors.numpy import load_file
+
+    ema_config = tmp_path / "ema.toml"
+    ema_config.write_text(tiny_config.read_text().replace("[train]\n", "[train]\nema = 0.9\n"))
+    plain, straight, split = tmp_path / "plain", tmp_path / "straight", tmp_path / "split"
+    run_cli("train", str(small_insert), "--out", str(plain), "--steps", "40", "--config", str(tiny_config), "-q", check_rc=0)
+    common = ["--config", str(ema_config), "-q"]
+    run_cli("train", str(small_insert), "--out", str(straight), "--steps", "40", *common, check_rc=0, fresh=True)
+    run_cli("train", str(small_insert), "--out", str(split), "--steps", "20", *common, check_rc=0, fresh=True)
+    run_cli("train", str(small_insert), "--out", str(split), "--steps", "40", "--resume", *common, check_rc=0, fresh=True)
+    weights = load_file(plain / "ckpt-00000040" / "model.safetensors")
+    for run in (straight, split):
+        trained = load_file(run / "ckpt-00000040" / "training.safetensors")
+        assert all(np.array_equal(weights[k], trained[k]) for k in weights)
+    a = load_file(straight / "ckpt-00000040" / "model.safetensors")
+    b = load_file(split / "ckpt-00000040" / "model.safetensors")
+    assert all(np.array_equal(a[k], b[k]) for k in a)
+    moved = [k for k in a if not np.array_equal(a[k], weights[k])]
+    assert moved and all(np.isfinite(a[k]).all() for k in a)
+    # the logged errors are the average's: not the plain run's
+    last = [json.loads((r / "metrics.jsonl").read_text().splitlines()[-1]) for r in (plain, straight, split)]
+    assert last[1]["rms"] == last[2]["rms"] != last[0]["rms"]
+
+
 def test_checkpoints_survive_a_kill_and_refuse_corruption(grasp_run, tmp_path):
     from affcli import checkpoint
 

@@ -370,6 +370,13 @@ def test_the_checkpoint_selection_default_is_the_scenarios_and_a_users_value_win
 
     assert TrainConfig().for_scenario("move").select == "executed"  # move: by executing (affcli/selection.py)
     assert TrainConfig().for_scenario("insert").select == "error"
+    # move's images once per object and 16 image targets per batch, and the weights' moving average
+    move, grasp = TrainConfig().for_scenario("move"), TrainConfig().for_scenario("grasp")
+    assert (move.ema, move.image_targets, move.share_images) == (0.995, 16, True)
+    assert (grasp.ema, grasp.image_targets, grasp.share_images) == (0.0, 0, False)
+    baseline = TrainConfig().for_scenario("move", blended=False)  # the baselines keep their recipe
+    assert (baseline.ema, baseline.image_targets, baseline.share_images) == (0.0, 0, False)
+    assert TrainConfig(ema=0.0, image_targets=0).for_scenario("move").ema == 0.0  # set: kept
     assert TrainConfig().for_scenario("move", blended=False).select == "error"  # baselines: their recipe
     assert TrainConfig(select="error").for_scenario("move").select == "error"
     with pytest.raises(ConfigError, match="train.select"):

@@ -132,6 +132,12 @@ class TrainConfig:
     warmup_steps: int = 0
     lr_decay: str = "constant"
     lr_final: float = 0.1
+    # an exponential moving average of the weights over the optimiser steps (avg <- ema * avg +
+    # (1 - ema) * weights after each step; 0 = off): evaluations, `best`, the candidates and every
+    # checkpoint's model.safetensors are the average, while training goes on from the weights
+    # themselves (a checkpoint keeps them in training.safetensors for resuming). None (the
+    # default): the scenario's own, SCENARIO_TRAIN_DEFAULTS
+    ema: float | None = None
     max_obs: int = 10  # observations per trajectory channel: uniform in 1..max_obs per sample
     n_targets: int = 25  # target time points per trajectory channel per sample
     # the share of those target points drawn in proportion to the trajectory's speed instead of
@@ -169,12 +175,13 @@ class TrainConfig:
     image_target: str = "shown"
     # with image_of_object: the samples of one object in a batch share one random image of it, so
     # the image encoder runs once per object instead of once per distinct image (docs/performance.md;
-    # off by default for the same reason as image_targets)
-    share_images: bool = False
+    # None: the scenario's default, as with image_targets)
+    share_images: bool | None = None
     # samples per batch whose object image is a loss target (0 = all). The image decoder is about a
     # third of a step at batch 64; 16, with share_images, makes a step 2.3x faster but left the
-    # held-out image error higher in 3 of 4 runs (docs/performance.md, "Training"): off by default
-    image_targets: int = 0
+    # held-out image error higher in 3 of 4 runs on insert and grasp (docs/performance.md,
+    # "Training"): off there; on for move (SCENARIO_TRAIN_DEFAULTS). None: the scenario's default
+    image_targets: int | None = None
     # how the run's `best` checkpoint is chosen: "error", the lowest validation error (val_every /
     # val_objects above); "executed" (move only): of the checkpoints of the run's last quarter (one
     # per evaluation), the one whose actions for the validation rows, executed in simulation, reach
@@ -194,7 +201,7 @@ class TrainConfig:
         for name in ("steps", "batch_size", "max_obs", "n_targets", "eval_every", "checkpoint_every"):
             if int(getattr(self, name)) < 1:
                 raise ConfigError(f"train.{name} must be ≥ 1, got {getattr(self, name)}")
-        if self.latents_every < 0 or self.threads < 0 or self.seed < 0 or self.image_targets < 0:
+        if self.latents_every < 0 or self.threads < 0 or self.seed < 0 or (self.image_targets or 0) < 0:
             raise ConfigError("train.latents_every, train.threads, train.image_targets and train.seed must be ≥ 0")
         if not self.checkpoint_seconds > 0:
             raise ConfigError(f"train.checkpoint_seconds must be > 0, got {self.checkpoint_seconds}")
@@ -203,6 +210,8 @@ class TrainConfig:
         if self.warmup_steps < 0 or self.lr_decay not in LR_DECAYS or not 0 <= self.lr_final <= 1:
             raise ConfigError(f"train.warmup_steps must be ≥ 0, train.lr_decay one of {', '.join(LR_DECAYS)} and "
                               f"train.lr_final in [0, 1]; got {self.warmup_steps}, {self.lr_decay!r}, {self.lr_final}")
+        if not 0 <= (self.ema or 0.0) < 1:
+            raise ConfigError(f"train.ema must be in [0, 1), got {self.ema}")
         if not 0 <= self.final_obs_prob <= 1:
             raise ConfigError(f"train.final_obs_prob must be in [0, 1], got {self.final_obs_prob}")
         if not 0 <= self.speed_targets <= 1:
@@ -237,8 +246,16 @@ EXECUTED_SELECTION = ("move",)  # the scenarios whose validation rows have an ex
 # while the validation error barely moved; the executed validation rows ranked the checkpoints of
 # two runs as the test demos did (docs/model.md, "Choosing the checkpoint by executing it").
 # Baselines keep the error (their published recipe), as with SCENARIO_MODEL_DEFAULTS
-BASE_TRAIN_DEFAULTS: dict[str, str] = {"select": "error"}
-SCENARIO_TRAIN_DEFAULTS: dict[str, dict[str, str]] = {"move": {"select": "executed"}}
+# move: the image encoder once per object and a batch's image loss on 16 of its 64 samples
+# (share_images, image_targets) take a step from 0.14 to 0.075 s at one thread, for 1-2 points of
+# imitation (3 seeds); the weights' moving average (ema 0.995: about the last 200 steps) then took
+# the imitation of both demo sets from 88-90 to 91-93 % and its strikes from 77-81 to 84-87 %, and
+# made the candidates' executed validation rows steadier (56-60 of 64 instead of 49-60) (docs/model.md,
+# "Move's training: images once per object, and a moving average of the weights")
+BASE_TRAIN_DEFAULTS: dict[str, str | int | float | bool] = {"select": "error", "ema": 0.0, "image_targets": 0,
+                                                            "share_images": False}
+SCENARIO_TRAIN_DEFAULTS: dict[str, dict[str, str | int | float | bool]] = {
+    "move": {"select": "executed", "ema": 0.995, "image_targets": 16, "share_images": True}}
 
 
 def lr_at(cfg: TrainConfig, step: int) -> float:
