@@ -77,6 +77,21 @@ def test_report_resumes_without_training_again(insert_report, small_insert, tiny
     assert {p: p.stat().st_mtime for p in (insert_report / "runs").glob("*/ckpt-*/meta.json")} == before
 
 
+def test_report_refuses_runs_of_other_settings(insert_report, small_insert, tiny_cfg, tmp_path):
+    """A run folder trained with other settings (an earlier default, another --config) is not reused
+    as if it were this report's: one error line naming the settings, and no run touched."""
+    other = tmp_path / "other.toml"
+    other.write_text(tiny_cfg.read_text().replace("lr = 0.002", "lr = 0.003"))
+    before = {p: p.stat().st_mtime for p in (insert_report / "runs").glob("*/ckpt-*/meta.json")}
+    proc = run_cli("report", "insert", "--dataset", str(small_insert), "--seeds", "2", "--steps", STEPS,
+                   "--config", str(other), "--runs", str(insert_report / "runs"), "--out", str(tmp_path / "out"),
+                   "--draws", "2")
+    assert proc.returncode == 2 and proc.stderr.count("affcli: error:") == 1, proc.stderr
+    assert "blended-s0 holds a run trained with other settings" in proc.stderr and "train.lr" in proc.stderr
+    assert "Traceback" not in proc.stderr and not (tmp_path / "out").exists()
+    assert {p: p.stat().st_mtime for p in (insert_report / "runs").glob("*/ckpt-*/meta.json")} == before
+
+
 def test_baselines_are_first_class_models(insert_report):
     runs = insert_report / "runs"
     for name, loss, time in (("concat-nll-notime", "nll", False), ("concat-mse-time", "mse", True)):

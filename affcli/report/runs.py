@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import json
 import sys
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +21,7 @@ from affcli.model.config import load_config_file
 from affcli.model.kinds import BLENDED, KNN
 from affcli.report.plan import ReportPlan
 from affcli.selection import select_executed, train_and_select
-from affcli.train import TrainRun
+from affcli.train import TrainRun, new_record
 
 
 def say(text: str) -> None:
@@ -70,10 +70,9 @@ def ensure_dataset(plan: ReportPlan) -> Path:
 def ensure_run(plan: ReportPlan, name: str, kind: str = BLENDED, seed: int = 0,
                baseline: BaselineConfig | None = None, objects: list[str] | None = None, steps: int | None = None) -> Path:
     """Train (or resume, or just find) one run; returns its final checkpoint."""
-    mcfg, tcfg = load_config_file(plan.config)
-    tcfg.seed = seed
-    tcfg.steps = _steps(plan, steps)
+    mcfg, tcfg = _configs(plan, seed, steps)
     out = plan.runs / name
+    check_settings(plan, out, mcfg, tcfg, kind, baseline, objects)
     done = finished(out, tcfg.steps)  # a run of fewer steps (an earlier, shorter report) resumes to them
     if done is not None:
         if select_executed(out) is not None:  # stopped after training, before it chose its best
@@ -84,6 +83,42 @@ def ensure_run(plan: ReportPlan, name: str, kind: str = BLENDED, seed: int = 0,
                    baseline=baseline or BaselineConfig(), objects=objects, threads=plan.threads or None), progress=False,
           steps_override=tcfg.steps)
     return checkpoint.resolve(out)  # its best checkpoint, when it has one
+
+
+# settings a report may change on a run it finds: it extends a shorter one (steps), and the cores
+# it runs on are not part of the model (threads)
+FREE_SETTINGS = {"steps", "threads"}
+
+
+def check_settings(plan: ReportPlan, out: Path, mcfg, tcfg, kind: str = BLENDED, baseline: BaselineConfig | None = None,
+                   objects: list[str] | None = None) -> None:
+    """A run folder the report would reuse or resume must hold a run of the settings it would train
+    now (its --config with the scenario's defaults resolved, as `affcli train` records them): one of
+    an earlier default or another config would enter the tables as if it were this report's.
+    InputError naming the settings that differ; nothing when the folder holds no run yet."""
+    try:
+        have = checkpoint.load_record(out)
+    except InputError:
+        return
+    want = new_record(plan.dataset, mcfg, tcfg, kind, baseline, objects)
+    differ = [f"{part}.{key}" for part in ("model", "train", "baseline")
+              for a, b in [(_plain(getattr(have, part)), _plain(getattr(want, part)))]
+              for key in sorted(set(a) | set(b)) if key not in FREE_SETTINGS and a.get(key) != b.get(key)]
+    if differ:
+        raise InputError(f"{out} holds a run trained with other settings than this report's ({', '.join(differ)}): "
+                         "give the report another --runs folder, or remove that run")
+
+
+def _plain(cfg) -> dict:
+    """A config dataclass as JSON reads it back (tuples as lists), {} for None."""
+    return json.loads(json.dumps(asdict(cfg))) if cfg is not None else {}
+
+
+def _configs(plan: ReportPlan, seed: int, steps: int | None):
+    """A run's [model] and [train] settings: the report's --config with the run's seed and steps."""
+    mcfg, tcfg = load_config_file(plan.config)
+    tcfg.seed, tcfg.steps = seed, _steps(plan, steps)
+    return mcfg, tcfg
 
 
 @dataclass(frozen=True)
@@ -107,6 +142,8 @@ def ensure_runs(plan: ReportPlan, jobs: list[RunJob]) -> list[Path]:
     # a Ray worker's folder is not this one: every path it gets is absolute
     remote_plan = replace(plan, dataset=plan.dataset.resolve(), runs=plan.runs.resolve(), out=plan.out.resolve(),
                           config=plan.config.resolve() if plan.config else None, threads=plan.threads or 1)
+    for job in jobs:  # here, before any Ray task: a stale run is one error line, not a failed task
+        check_settings(plan, plan.runs / job.name, *_configs(plan, job.seed, job.steps), job.kind, job.baseline)
     # a finished run stays here: ensure_run finds it (and one stopped before it chose its best chooses now)
     found = {job.name: _ensure_job(plan, job) for job in jobs
              if finished(plan.runs / job.name, _steps(plan, job.steps)) is not None}
