@@ -250,7 +250,8 @@ EXECUTED_SELECTION = ("move",)  # the scenarios whose validation rows have an ex
 # (share_images, image_targets) take a step from 0.14 to 0.075 s at one thread, for 1-2 points of
 # imitation (3 seeds); the weights' moving average (ema 0.995: about the last 200 steps) then took
 # the imitation of both demo sets from 88-90 to 91-93 % and its strikes from 77-81 to 84-87 %, and
-# made the candidates' executed validation rows steadier (56-60 of 64 instead of 49-60) (docs/model.md,
+# made the candidates' executed validation rows steadier (56-60 of 64 instead of 49-60); with the
+# full images it gained little (2 seeds), so the sure gain of the three is the time (docs/model.md,
 # "Move's training: images once per object, and a moving average of the weights")
 BASE_TRAIN_DEFAULTS: dict[str, str | int | float | bool] = {"select": "error", "ema": 0.0, "image_targets": 0,
                                                             "share_images": False}
