@@ -68,9 +68,9 @@ def save(run_dir: Path, record: RunRecord, model: torch.nn.Module, optimizer: to
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir()
     try:
-        save_file({k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}, str(tmp / "model.safetensors"))
+        save_file(_stored(model.state_dict()), str(tmp / "model.safetensors"))
         if training is not None:
-            save_file({k: v.detach().cpu().contiguous() for k, v in training.items()}, str(tmp / "training.safetensors"))
+            save_file(_stored(training), str(tmp / "training.safetensors"))
         structure = None
         if optimizer is not None:
             tensors, structure = _flatten_optim(optimizer.state_dict())
@@ -93,6 +93,11 @@ def save(run_dir: Path, record: RunRecord, model: torch.nn.Module, optimizer: to
         if old.name != name:
             shutil.rmtree(old, ignore_errors=True)
     return final
+
+
+def _stored(state: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """A state dict as safetensors stores it: detached, on the CPU, contiguous."""
+    return {k: v.detach().cpu().contiguous() for k, v in state.items()}
 
 
 def _put_best(run_dir: Path, tmp: Path) -> Path:
