@@ -181,6 +181,8 @@ def new_record(dataset: Path, mcfg: ModelConfig, tcfg: TrainConfig, kind: str = 
     if tcfg.select == "executed" and ro.manifest["scenario"] not in EXECUTED_SELECTION:
         raise ConfigError(f"train.select = \"executed\" executes the validation rows' imitation query, which only "
                           f"{', '.join(EXECUTED_SELECTION)} has; {ro.manifest['scenario']} selects by the validation error")
+    if tcfg.query_share and set(tcfg.query_given) - set(channels.names):
+        raise ConfigError(f"train.query_given {list(tcfg.query_given)}: not channels of this dataset ({channels.names})")
     train_mask = ro.train_mask()
     chosen = None
     if objects:
@@ -249,7 +251,8 @@ def train_step(s: Session) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
                            image_of_object=tcfg.image_of_object, image_targets=tcfg.image_targets,
                            share_images=tcfg.share_images, speed_targets=tcfg.speed_targets,
                            speed_targets_on=tcfg.speed_targets_on,
-                           target_pairs=bool(s.record.model.velocity_loss), image_target=tcfg.image_target).to(s.device)
+                           target_pairs=bool(s.record.model.velocity_loss), image_target=tcfg.image_target,
+                           query_share=tcfg.query_share, query_given=tcfg.query_given).to(s.device)
     loss, per = s.model.loss(batch)
     for group in s.optimizer.param_groups:
         group["lr"] = lr_at(tcfg, s.step)

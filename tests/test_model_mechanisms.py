@@ -82,6 +82,22 @@ def test_final_point_observations_are_drawn_at_the_asked_share():
     assert all(torch.equal(a0.obs_t[k], a1.obs_t[k]) for k in a0.obs_t) and torch.equal(a0.weights, a1.weights)
 
 
+def test_query_share_gives_the_imitation_query_at_equal_weights_and_nothing_else_changes_without_it():
+    s = _sampler(_rollouts(["object", "outcome"]))
+    b = s.draw(np.random.default_rng(3), 4000, 10, 5, 0.5, query_share=0.3, query_given=("object", "effect"))
+    w = b.weights.numpy()  # channels object, effect, ur10
+    form = np.isclose(w[:, 0], 0.5) & np.isclose(w[:, 1], 0.5) & (w[:, 2] == 0)
+    # the query form: about 0.3 of the samples, plus those random dropping gives it at equal weights
+    assert 0.27 < form.mean() < 0.36
+    n_eff, t_eff = b.obs_mask["effect"].sum(dim=1).numpy(), b.obs_t["effect"][:, 0, 0].numpy()
+    assert ((n_eff[form] == 1) & (t_eff[form] == 1.0)).mean() > 0.95  # the effect given at t = 1 only
+    assert float(b.present[form, 2].min()) == 1.0  # and the action still a target
+    # off (0), the batch is the one the sampler always drew
+    a0 = s.draw(np.random.default_rng(2), 64, 10, 5, 0.5)
+    a1 = s.draw(np.random.default_rng(2), 64, 10, 5, 0.5, query_share=0.0, query_given=("object", "effect"))
+    assert all(torch.equal(a0.obs_t[k], a1.obs_t[k]) for k in a0.obs_t) and torch.equal(a0.weights, a1.weights)
+
+
 def test_speed_targets_land_on_the_fast_part_of_each_samples_own_trajectory_at_the_asked_share():
     T = 100
     y = np.zeros((3, T, 2), np.float32)
@@ -372,10 +388,10 @@ def test_the_checkpoint_selection_default_is_the_scenarios_and_a_users_value_win
     assert TrainConfig().for_scenario("insert").select == "error"
     # move's images once per object and 16 image targets per batch, and the weights' moving average
     move, grasp = TrainConfig().for_scenario("move"), TrainConfig().for_scenario("grasp")
-    assert (move.ema, move.image_targets, move.share_images) == (0.995, 16, True)
-    assert (grasp.ema, grasp.image_targets, grasp.share_images) == (0.0, 0, False)
+    assert (move.ema, move.image_targets, move.share_images, move.query_share) == (0.995, 16, True, 0.5)
+    assert (grasp.ema, grasp.image_targets, grasp.share_images, grasp.query_share) == (0.0, 0, False, 0.0)
     baseline = TrainConfig().for_scenario("move", blended=False)  # the baselines keep their recipe
-    assert (baseline.ema, baseline.image_targets, baseline.share_images) == (0.0, 0, False)
+    assert (baseline.ema, baseline.image_targets, baseline.share_images, baseline.query_share) == (0.0, 0, False, 0.0)
     assert TrainConfig(ema=0.0, image_targets=0).for_scenario("move").ema == 0.0  # set: kept
     assert TrainConfig().for_scenario("move", blended=False).select == "error"  # baselines: their recipe
     assert TrainConfig(select="error").for_scenario("move").select == "error"

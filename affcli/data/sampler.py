@@ -40,7 +40,8 @@ class Sampler:
     def draw(self, rng: np.random.Generator, batch_size: int, max_obs: int, n_targets: int, keep_prob: float,
              full: bool = False, final_obs_prob: float = 0.0, image_of_object: bool = False,
              image_targets: int = 0, share_images: bool = False, speed_targets: float = 0.0,
-             speed_targets_on: str = "all", target_pairs: bool = False, image_target: str = "shown") -> Batch:
+             speed_targets_on: str = "all", target_pairs: bool = False, image_target: str = "shown",
+             query_share: float = 0.0, query_given: tuple[str, ...] = ()) -> Batch:
         """A training batch: random tuples, random channel subsets, random convex blending weights.
         final_obs_prob: the share of trajectory channels observed at their final point (t = 1) only.
         image_of_object: the object image comes from a random rollout of the anchor's object, not
@@ -56,7 +57,10 @@ class Sampler:
         loss compares the change between them). image_target: "shown" scores the decoded image
         against the image the sample shows, "anchor" against the image of the rollout that gives its
         effect, "action" against that of a given action's rollout (they differ only with
-        image_of_object; see TrainConfig.image_target and _image_target)."""
+        image_of_object; see TrainConfig.image_target and _image_target). query_share: the share of
+        samples given exactly the channels query_given (those they have; a sample left with none
+        given or nothing to predict keeps its random draw), at equal weights, each given trajectory
+        channel observed at its final point only (TrainConfig.query_share)."""
         parts, keys = [], []
         for s, ((src, _), b) in enumerate(zip(self.sources, _split_counts(batch_size, [w for _, w in self.sources]))):
             if b:
@@ -81,6 +85,13 @@ class Sampler:
             tgt_idx = np.stack([lead, lead + 1], axis=-1).reshape(B, C, -1)  # (B, C, 2 n')
         if final_obs_prob > 0:  # drawn only then: a run without it keeps the random stream it always had
             final = rng.random((B, C)) < final_obs_prob  # (B, C)
+            n_obs = np.where(final, 1, n_obs)
+            obs_idx[..., 0] = np.where(final, self.channels.T - 1, obs_idx[..., 0])
+        if query_share > 0:  # drawn only then, as final_obs_prob above
+            form = present & np.isin(self.names, query_given)  # (B, C)
+            use = (rng.random(B) < query_share) & form.any(axis=1) & (present & ~form).any(axis=1)  # (B,)
+            weights[use] = blend_weights(form[use], self.agent_cols)
+            final = use[:, None] & form
             n_obs = np.where(final, 1, n_obs)
             obs_idx[..., 0] = np.where(final, self.channels.T - 1, obs_idx[..., 0])
         if full:

@@ -153,6 +153,15 @@ class TrainConfig:
     # final point (t = 1) only, as imitation gives the effect (the final displacement) and as a user
     # who knows only an outcome does; uniform random points almost never include t = 1 alone
     final_obs_prob: float = 0.25
+    # the query form a command actually makes, trained on as such: with this probability a sample
+    # is given exactly the channels query_given (those it has), at the query's equal weights, each
+    # trajectory channel among them observed at its final point (t = 1) only, and is asked for the
+    # rest. Imitation's query is the object image + the final displacement; random channel dropping
+    # and random blend weights give it in about 1 sample of 30, at unequal weights (0 = off, the
+    # random stream of the runs before it). None (the default): the scenario's own,
+    # SCENARIO_TRAIN_DEFAULTS (move: 0.5; docs/model.md, "Training on the imitation query")
+    query_share: float | None = None
+    query_given: tuple[str, ...] = ("object", "effect")
     # validation: every val_every-th training rollout of a group (Rollouts.val_mask) is kept out of
     # training; the run's `best` checkpoint is the one with the lowest validation error (0 = none)
     val_every: int = 10
@@ -214,6 +223,11 @@ class TrainConfig:
             raise ConfigError(f"train.ema must be in [0, 1), got {self.ema}")
         if not 0 <= self.final_obs_prob <= 1:
             raise ConfigError(f"train.final_obs_prob must be in [0, 1], got {self.final_obs_prob}")
+        if not 0 <= (self.query_share or 0.0) <= 1:
+            raise ConfigError(f"train.query_share must be in [0, 1], got {self.query_share}")
+        self.query_given = tuple(str(v) for v in self.query_given)
+        if self.query_share and not self.query_given:
+            raise ConfigError("train.query_given must name at least one channel when train.query_share > 0")
         if not 0 <= self.speed_targets <= 1:
             raise ConfigError(f"train.speed_targets must be in [0, 1], got {self.speed_targets}")
         if self.image_target not in ("shown", "anchor", "action"):
@@ -254,9 +268,9 @@ EXECUTED_SELECTION = ("move",)  # the scenarios whose validation rows have an ex
 # full images it gained little (2 seeds), so the sure gain of the three is the time (docs/model.md,
 # "Move's training: images once per object, and a moving average of the weights")
 BASE_TRAIN_DEFAULTS: dict[str, str | int | float | bool] = {"select": "error", "ema": 0.0, "image_targets": 0,
-                                                            "share_images": False}
+                                                            "share_images": False, "query_share": 0.0}
 SCENARIO_TRAIN_DEFAULTS: dict[str, dict[str, str | int | float | bool]] = {
-    "move": {"select": "executed", "ema": 0.995, "image_targets": 16, "share_images": True}}
+    "move": {"select": "executed", "ema": 0.995, "image_targets": 16, "share_images": True, "query_share": 0.5}}
 
 
 def lr_at(cfg: TrainConfig, step: int) -> float:
@@ -303,7 +317,7 @@ def _check_type(where: str, key: str, value, default) -> None:
         ok = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
     elif isinstance(default, str):
         ok = isinstance(value, str)
-    elif isinstance(default, tuple) and not default:  # a list of names (TrainConfig.val_objects)
+    elif isinstance(default, tuple) and _names(default):  # a list of names (val_objects, query_given)
         ok = isinstance(value, list | tuple) and all(isinstance(v, str) for v in value)
     elif isinstance(default, tuple):
         ok = (isinstance(value, list | tuple) and len(value) == len(default)
@@ -311,10 +325,15 @@ def _check_type(where: str, key: str, value, default) -> None:
     else:
         ok = True
     if not ok:
-        want = ("a list of names" if default == () else "a list of %d integers" % len(default) if isinstance(default, tuple)
+        want = ("a list of names" if isinstance(default, tuple) and _names(default) else "a list of %d integers" % len(default) if isinstance(default, tuple)
                 else "a finite number" if isinstance(default, float) else "true or false" if isinstance(default, bool)
                 else "an integer" if isinstance(default, int) else "a string")
         raise ConfigError(f"{where}: {key} must be {want}, got {value!r}")
+
+
+def _names(default: tuple) -> bool:
+    """Whether a tuple setting is a list of names (empty, or of strings) rather than of integers."""
+    return all(isinstance(v, str) for v in default)
 
 
 def load_config_file(path: Path | None) -> tuple[ModelConfig, TrainConfig]:
