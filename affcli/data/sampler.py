@@ -84,16 +84,12 @@ class Sampler:
             lead = np.minimum(tgt_idx[..., :(n_targets + 1) // 2], self.channels.T - 2)  # (B, C, n')
             tgt_idx = np.stack([lead, lead + 1], axis=-1).reshape(B, C, -1)  # (B, C, 2 n')
         if final_obs_prob > 0:  # drawn only then: a run without it keeps the random stream it always had
-            final = rng.random((B, C)) < final_obs_prob  # (B, C)
-            n_obs = np.where(final, 1, n_obs)
-            obs_idx[..., 0] = np.where(final, self.channels.T - 1, obs_idx[..., 0])
+            n_obs = _observe_final(rng.random((B, C)) < final_obs_prob, n_obs, obs_idx, self.channels.T)
         if query_share > 0:  # drawn only then, as final_obs_prob above
             form = present & np.isin(self.names, query_given)  # (B, C)
             use = (rng.random(B) < query_share) & form.any(axis=1) & (present & ~form).any(axis=1)  # (B,)
             weights[use] = blend_weights(form[use], self.agent_cols)
-            final = use[:, None] & form
-            n_obs = np.where(final, 1, n_obs)
-            obs_idx[..., 0] = np.where(final, self.channels.T - 1, obs_idx[..., 0])
+            n_obs = _observe_final(use[:, None] & form, n_obs, obs_idx, self.channels.T)
         if full:
             T = self.channels.T
             obs_idx = np.broadcast_to(np.arange(T), (B, C, T))
@@ -164,6 +160,14 @@ class Sampler:
 
     def n_tuples(self, ts_index: int = 0) -> int:
         return self.sources[ts_index][0].n
+
+
+def _observe_final(final: np.ndarray, n_obs: np.ndarray, obs_idx: np.ndarray, T: int) -> np.ndarray:
+    """The (sample, channel) cells of `final` (B, C) observed at their final point (t = 1) only: their
+    first observation index (obs_idx (B, C, max_obs), changed in place) becomes T - 1; returns n_obs
+    (B, C) with 1 there."""
+    obs_idx[..., 0] = np.where(final, T - 1, obs_idx[..., 0])
+    return np.where(final, 1, n_obs)
 
 
 def speed_target_index(rows: dict, names: list[str], weighted: set[str], T: int, n_targets: int, share: float,
