@@ -69,10 +69,17 @@ def ensure_dataset(plan: ReportPlan) -> Path:
 
 def ensure_run(plan: ReportPlan, name: str, kind: str = BLENDED, seed: int = 0,
                baseline: BaselineConfig | None = None, objects: list[str] | None = None, steps: int | None = None) -> Path:
-    """Train (or resume, or just find) one run; returns its final checkpoint."""
+    """Train (or resume, or just find) one run; returns its final checkpoint. A folder holding a run
+    of other settings is refused (check_settings)."""
     mcfg, tcfg = _configs(plan, seed, steps)
+    check_settings(plan, plan.runs / name, mcfg, tcfg, kind, baseline, objects)
+    return _ensure_checked(plan, name, mcfg, tcfg, kind, baseline, objects)
+
+
+def _ensure_checked(plan: ReportPlan, name: str, mcfg, tcfg, kind: str, baseline: BaselineConfig | None,
+                    objects: list[str] | None) -> Path:
+    """ensure_run after its settings check."""
     out = plan.runs / name
-    check_settings(plan, out, mcfg, tcfg, kind, baseline, objects)
     done = finished(out, tcfg.steps)  # a run of fewer steps (an earlier, shorter report) resumes to them
     if done is not None:
         if select_executed(out) is not None:  # stopped after training, before it chose its best
@@ -142,17 +149,17 @@ def ensure_runs(plan: ReportPlan, jobs: list[RunJob]) -> list[Path]:
     # a Ray worker's folder is not this one: every path it gets is absolute
     remote_plan = replace(plan, dataset=plan.dataset.resolve(), runs=plan.runs.resolve(), out=plan.out.resolve(),
                           config=plan.config.resolve() if plan.config else None, threads=plan.threads or 1)
-    for job in jobs:  # here, before any Ray task: a stale run is one error line, not a failed task
+    for job in jobs:  # once, here, before any Ray task: a stale run is one error line, not a failed task
         check_settings(plan, plan.runs / job.name, *_configs(plan, job.seed, job.steps), job.kind, job.baseline)
     # a finished run stays here: ensure_run finds it (and one stopped before it chose its best chooses now)
-    found = {job.name: _ensure_job(plan, job) for job in jobs
+    found = {job.name: _ensure_checked_job(plan, job) for job in jobs
              if finished(plan.runs / job.name, _steps(plan, job.steps)) is not None}
     todo = [job for job in jobs if job.name not in found]
     for job in todo:
         say(f"training {plan.runs / job.name} (a Ray task)")
     with connect(plan.address) as ray:
         found.update(zip((j.name for j in todo),
-                         ordered_map(ray, _ensure_job, ((remote_plan, j) for j in todo), in_flight=cluster_cpus(ray))))
+                         ordered_map(ray, _ensure_checked_job, ((remote_plan, j) for j in todo), in_flight=cluster_cpus(ray))))
     return [found[job.name] for job in jobs]
 
 
@@ -163,6 +170,11 @@ def _steps(plan: ReportPlan, steps: int | None) -> int:
 
 def _ensure_job(plan: ReportPlan, job: RunJob) -> Path:
     return ensure_run(plan, job.name, kind=job.kind, seed=job.seed, baseline=job.baseline, steps=job.steps)
+
+
+def _ensure_checked_job(plan: ReportPlan, job: RunJob) -> Path:
+    """_ensure_job for a job whose settings ensure_runs has checked."""
+    return _ensure_checked(plan, job.name, *_configs(plan, job.seed, job.steps), job.kind, job.baseline, None)
 
 
 def cached_eval(plan: ReportPlan, ckpt: Path, obs: int = EVAL_OBS) -> dict:
