@@ -47,7 +47,8 @@ RECORD_KEYS = {"schema_version", "model_kind", "model", "train", "channels", "no
 # record without them was trained without validation, final-point observations, or images of
 # other rollouts; resumed, it must go on as it began; settings added at their default need no entry)
 LEGACY_TRAIN = {"final_obs_prob": 0.0, "val_every": 0, "image_of_object": False, "select": "error", "ema": 0.0,
-                "image_targets": 0, "share_images": False, "query_share": 0.0}
+                "image_targets": 0, "share_images": False, "query_share": 0.0, "warmup_steps": 0, "lr_decay": "constant",
+                "lr_final": 0.1}
 # a record written before the scenario's defaults (ModelConfig.for_scenario) trained without the loss
 LEGACY_MODEL = {"velocity_loss": 0.0}
 

@@ -11,6 +11,7 @@ from affcli.data.sampler import Sampler, speed_target_index
 from affcli.data.tuples import Rollouts, build_tuples
 from affcli.model.cnmp import Modes, gaussian_nll, mixture_nll
 from affcli.model.config import Channels
+from affcli.run_record import RunRecord
 from conftest import tiny_record
 
 T, H = 10, 8
@@ -160,7 +161,6 @@ def test_the_velocity_loss_pairs_neighbouring_targets_and_scores_the_predicted_c
 
 def test_the_velocity_loss_and_width_defaults_are_the_scenarios_and_a_users_value_wins():
     from affcli.model.config import ConfigError, ModelConfig, from_dict
-    from affcli.run_record import RunRecord
 
     # the MLPs' width: 256 on move (its strike strokes: docs/model.md), 128 elsewhere and for baselines
     assert ModelConfig().hidden is None
@@ -250,8 +250,19 @@ def test_the_learning_rate_warms_up_then_decays_to_its_floor_and_constant_stays_
     assert np.all(np.diff(lrs[:100]) > 0) and np.all(np.diff(lrs[100:]) <= 0)
     assert lrs[-1] == pytest.approx(3e-3 * 0.05, rel=1e-3)  # the half cosine ends at lr * lr_final
     assert lr_at(cos, 5000) == pytest.approx(3e-3 * 0.05)  # past the end (a run extended by --steps)
-    const = TrainConfig(lr=1e-3).validate()
+    const = TrainConfig().for_scenario("grasp").validate()  # the other scenarios' default: constant
     assert {lr_at(const, k) for k in (0, 1, 3999)} == {1e-3}  # exactly the configured value: old runs unchanged
+    # move's default: 2e-3 after 200 warm-up steps, down to 0.05x at its last step; a user's lr
+    # keeps the schedule, the baselines keep their constant 1e-3
+    move = TrainConfig().for_scenario("move").validate()
+    assert (lr_at(move, 199), lr_at(move, move.steps - 1)) == (pytest.approx(2e-3), pytest.approx(1e-4, rel=1e-3))
+    assert TrainConfig(lr=1e-3).for_scenario("move").lr_decay == "cosine"
+    assert {lr_at(TrainConfig().for_scenario("move", blended=False), k) for k in (0, 3999)} == {1e-3}
+    rec = tiny_record().to_json()  # a record from before these defaults trained at a constant rate
+    for key in ("warmup_steps", "lr_decay", "lr_final"):
+        del rec["train"][key]
+    old = RunRecord.from_json(rec, "old").train
+    assert (old.warmup_steps, old.lr_decay) == (0, "constant")
     for bad in ({"lr_decay": "step"}, {"warmup_steps": -1}, {"lr_final": 1.5}):
         with pytest.raises(ConfigError, match="lr_decay"):
             TrainConfig(**bad).validate()

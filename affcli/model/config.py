@@ -125,13 +125,16 @@ SCENARIO_MODEL_DEFAULTS: dict[str, dict[str, float | int]] = {"move": {"velocity
 class TrainConfig:
     steps: int = 4000  # optimiser steps in total (a resumed run continues up to this)
     batch_size: int = 64  # affordance tuples per step
-    lr: float = 1e-3  # Adam learning rate (the CNMP papers use 1e-4 with batch 1; we batch 64)
-    # the learning-rate schedule (lr_at): a linear warm-up from 0 over warmup_steps, then constant
-    # ("constant") or a half cosine down to lr * lr_final at the last step ("cosine"). A function of
-    # the step alone, so a resumed run continues it bit for bit
-    warmup_steps: int = 0
-    lr_decay: str = "constant"
-    lr_final: float = 0.1
+    # Adam learning rate (the CNMP papers use 1e-4 with batch 1; we batch 64) and its schedule
+    # (lr_at): a linear warm-up from 0 over warmup_steps, then constant ("constant") or a half cosine
+    # down to lr * lr_final at the last step ("cosine"). A function of the step alone, so a resumed
+    # run continues it bit for bit. None (the default): the scenario's own, SCENARIO_TRAIN_DEFAULTS
+    # (1e-3 constant; move 2e-3, 200 warm-up steps, cosine to 0.05x: docs/model.md, "A decaying
+    # learning rate on move")
+    lr: float | None = None
+    warmup_steps: int | None = None
+    lr_decay: str | None = None
+    lr_final: float | None = None
     # an exponential moving average of the weights over the optimiser steps (avg <- ema * avg +
     # (1 - ema) * weights after each step; 0 = off): evaluations, `best`, the candidates and every
     # checkpoint's model.safetensors are the average, while training goes on from the weights
@@ -214,9 +217,9 @@ class TrainConfig:
             raise ConfigError("train.latents_every, train.threads, train.image_targets and train.seed must be ≥ 0")
         if not self.checkpoint_seconds > 0:
             raise ConfigError(f"train.checkpoint_seconds must be > 0, got {self.checkpoint_seconds}")
-        if not 0 < self.lr < 1:
+        if self.lr is not None and not 0 < self.lr < 1:
             raise ConfigError(f"train.lr must be in (0, 1), got {self.lr}")
-        if self.warmup_steps < 0 or self.lr_decay not in LR_DECAYS or not 0 <= self.lr_final <= 1:
+        if (self.warmup_steps or 0) < 0 or self.lr_decay not in (None, *LR_DECAYS) or not 0 <= (self.lr_final or 0.0) <= 1:
             raise ConfigError(f"train.warmup_steps must be ≥ 0, train.lr_decay one of {', '.join(LR_DECAYS)} and "
                               f"train.lr_final in [0, 1]; got {self.warmup_steps}, {self.lr_decay!r}, {self.lr_final}")
         if not 0 <= (self.ema or 0.0) < 1:
@@ -267,10 +270,16 @@ EXECUTED_SELECTION = ("move",)  # the scenarios whose validation rows have an ex
 # made the candidates' executed validation rows steadier (56-60 of 64 instead of 49-60); with the
 # full images it gained little (2 seeds), so the sure gain of the three is the time (docs/model.md,
 # "Move's training: images once per object, and a moving average of the weights")
+# move's learning rate: 2e-3 with 200 warm-up steps and a half cosine to 0.05x over the run lowered
+# every generation error of 3 seeds (effect -3 %, xarm7 -2 %, the forward query -12 %) and reached
+# within 10 % of the best validation error 250-500 steps sooner, imitation unchanged (docs/model.md,
+# "A decaying learning rate on move")
 BASE_TRAIN_DEFAULTS: dict[str, str | int | float | bool] = {"select": "error", "ema": 0.0, "image_targets": 0,
-                                                            "share_images": False, "query_share": 0.0}
+                                                            "share_images": False, "query_share": 0.0, "lr": 1e-3,
+                                                            "warmup_steps": 0, "lr_decay": "constant", "lr_final": 0.1}
 SCENARIO_TRAIN_DEFAULTS: dict[str, dict[str, str | int | float | bool]] = {
-    "move": {"select": "executed", "ema": 0.995, "image_targets": 16, "share_images": True, "query_share": 0.5}}
+    "move": {"select": "executed", "ema": 0.995, "image_targets": 16, "share_images": True, "query_share": 0.5,
+             "lr": 2e-3, "warmup_steps": 200, "lr_decay": "cosine", "lr_final": 0.05}}
 
 
 def lr_at(cfg: TrainConfig, step: int) -> float:
