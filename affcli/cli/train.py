@@ -17,7 +17,7 @@ def train(
     out: Optional[Path] = typer.Option(None, "--out", "-o", help="Run folder (default checkpoints/DATASET_NAME)."),
     steps: Optional[int] = typer.Option(None, "--steps", min=1, help="Total optimiser steps (a resumed run continues up to it)."),
     batch_size: Optional[int] = typer.Option(None, "--batch-size", min=1, help="Affordance tuples per step."),
-    lr: Optional[float] = typer.Option(None, "--lr", help="Adam learning rate."),
+    lr: Optional[float] = typer.Option(None, "--lr", help="Adam learning rate, the peak of its schedule (default: the scenario's, 1e-3; move 2e-3)."),
     seed: Optional[int] = typer.Option(None, "--seed", min=0, max=2**32 - 1, help="Seed of initialisation and sampling: same seed, same model."),
     config: Optional[Path] = typer.Option(None, "--config", help="TOML with \\[model] and \\[train] tables (flags override it)."),
     resume: bool = typer.Option(False, "--resume", help="Continue the run in --out from its last checkpoint."),
