@@ -272,8 +272,8 @@ EXECUTED_SELECTION = ("move",)  # the scenarios whose validation rows have an ex
 # "Move's training: images once per object, and a moving average of the weights")
 # move's learning rate: 2e-3 with 200 warm-up steps and a half cosine to 0.05x over the run lowered
 # every generation error of 3 seeds (effect -3 %, xarm7 -2 %, the forward query -12 %) and reached
-# within 10 % of the best validation error 250-500 steps sooner, imitation unchanged (docs/model.md,
-# "A decaying learning rate on move")
+# within 10 % of the best validation error 750 / 500 / 0 steps sooner, imitation unchanged
+# (docs/model.md, "A decaying learning rate on move")
 BASE_TRAIN_DEFAULTS: dict[str, str | int | float | bool] = {"select": "error", "ema": 0.0, "image_targets": 0,
                                                             "share_images": False, "query_share": 0.0, "lr": 1e-3,
                                                             "warmup_steps": 0, "lr_decay": "constant", "lr_final": 0.1}
